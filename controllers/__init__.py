@@ -1,0 +1,1 @@
+"""Controllers: PD, flatness-based feed-forward and the 2-DOF feedback of eq. (17)."""

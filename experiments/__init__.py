@@ -1,0 +1,1 @@
+"""Experiments: one module per paper figure, ``reproduce`` and the mismatch studies."""

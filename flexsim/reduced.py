@@ -1,0 +1,385 @@
+"""The reduced lumped model of eqs. (12)-(14) and its flatness maps, eqs. (15)-(16).
+
+Motor side (12):  Q_M = M_M ddq_M + Q_A + Q_F(dq_M)
+Link side (13):   0   = M_A(q_A) ddq_A + G_A(q_A, dq_A) dq_A - Q_G,A(q_A) - Q_A
+Coupling (14):    Q_A = K (q_M - q_A)
+
+All link-side quantities; the motor-side torque is Q_M / i. M_M = diag(J_rotor i^2) follows from
+assumption (11) (rotors spin about their own axes only).
+
+Mass model (the "documented rule" for the links' own mass): every body of the arm is kept as a
+rigid body with its exact mass, centre of mass and inertia - shoulder housing, the two tubes as
+uniform thin-walled beams, elbow housing, tip body and a point payload at the TCP. The only
+simplification of the reduced model is the elasticity: gear and beam compliance of each axis are
+lumped into one spring K_i between motor and link angle (the paper's Figure 3). M_A is the
+projection sum of eq. (7), sum_i J_v^T m J_v + J_w^T R I R^T J_w; G_A dq_A and Q_G,A follow from
+the Lagrangian of that mass model, which is the same projection for a holonomic system.
+
+Flatness (eqs. 15, 16): with the flat output z = q_A and its derivatives z^(0..4),
+
+    Q_A(z, z', z'')  = M_A(z) z'' + G_A(z, z') z' - Q_G,A(z)                     (13)
+    q_M              = z + K^-1 Q_A                                              (15)
+    dq_M, ddq_M      = z' + K^-1 dQ_A/dt,  z'' + K^-1 d^2Q_A/dt^2                (derivatives of 15)
+    Q_M              = M_M ddq_M + Q_A + Q_F(dq_M)                               (16)
+
+the time derivatives taken exactly by :mod:`flexsim.symbolic`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from flexsim.codegen import MappedEvaluator, compile_function
+from flexsim.kinematics import Kinematics
+from flexsim.params import RobotParams
+from flexsim.symbolic import time_derivatives
+
+__all__ = [
+    "COULOMB_SMOOTHING",
+    "FLAT_OUTPUTS",
+    "IMU_OUTPUTS",
+    "ReducedModel",
+    "build_reduced_model",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: velocity scale [rad/s] of the tanh that smooths Coulomb friction (keeps Q_F differentiable)
+COULOMB_SMOOTHING = 1e-2
+
+#: names of the flatness outputs, each (n, 3)
+FLAT_OUTPUTS = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
+
+#: names of the IMU outputs, each (n, 3): world accelerations of the sensor points, and what the
+#: accelerometers (specific force, gravity included) and gyros measure in their sensor frames
+IMU_OUTPUTS = ("acc_elbow_world", "acc_tcp_world", "a1", "a2", "gyro1", "gyro2")
+
+
+def _sym(name: str) -> ca.SX:
+    return ca.SX.sym(name, 3)
+
+
+@dataclass(frozen=True)
+class _Body:
+    mass: float
+    com: FloatArray  # in the body frame
+    inertia: FloatArray  # principal moments about the com, body frame
+    frame: int  # 0: shoulder housing (R_0), 1: link 1 (R_1), 2: link 2 (R_2)
+    origin: str  # "shoulder", "elbow", "tcp"
+
+
+def _bodies(params: RobotParams) -> list[_Body]:
+    t, b = params.tube, params.bodies
+    bodies = [
+        _Body(
+            b.shoulder_housing.mass,
+            b.shoulder_housing.com,
+            b.shoulder_housing.inertia,
+            0,
+            "shoulder",
+        ),
+        _Body(b.elbow_housing.mass, b.elbow_housing.com, b.elbow_housing.inertia, 1, "elbow"),
+        _Body(b.tip.mass, b.tip.com, b.tip.inertia, 2, "tcp"),
+        _Body(params.payload_mass, np.zeros(3), np.zeros(3), 2, "tcp"),
+    ]
+    for i, length in enumerate(params.link_lengths):
+        m = t.mass_per_length * length
+        # thin-walled tube along its x axis: rho*l*I_p about the axis, m l^2/12 + rho*l*I across
+        across = m * length**2 / 12.0 + t.density * length * t.second_moment
+        inertia = np.array([t.density * length * t.polar_moment, across, across])
+        bodies.append(
+            _Body(
+                m,
+                np.array([0.5 * length, 0.0, 0.0]),
+                inertia,
+                i + 1,
+                "shoulder" if i == 0 else "elbow",
+            )
+        )
+    return bodies
+
+
+@dataclass(frozen=True)
+class ReducedModel:
+    """Eqs. (12)-(16) for one parameter set and one stiffness K (diagonal, link side).
+
+    Build with :func:`build_reduced_model`. Numeric methods take arrays of shape (3,) or (n, 3)
+    and return the same leading shape.
+    """
+
+    params: RobotParams
+    K: FloatArray  # (3,) diagonal of K, eq. (14) [N m/rad]
+    M_M: FloatArray  # (3,) diagonal of M_M, eq. (12), link side [kg m^2]
+    friction_viscous: FloatArray  # (3,) link side [N m s/rad]
+    friction_coulomb: FloatArray  # (3,) link side [N m]
+    compiled: bool = True  # evaluate the flatness map as compiled C (else CasADi's VM)
+
+    @cached_property
+    def kinematics(self) -> Kinematics:
+        return Kinematics.from_params(self.params)
+
+    # ---- symbolic building blocks ---------------------------------------------------------
+    def _body_terms(self, q: Any) -> list[tuple[_Body, Any, Any]]:
+        """Per body: (body, COM position, body-frame angular Jacobian R^T J_w)."""
+        kin = self.kinematics
+        frames = kin.frames(q)
+        Jw = kin.angular_jacobians(q)
+        origins = {"shoulder": ca.DM(kin.shoulder), "elbow": kin.elbow(q), "tcp": kin.tcp(q)}
+        out = []
+        for b in _bodies(self.params):
+            R = frames[b.frame]
+            out.append((b, origins[b.origin] + R @ ca.DM(b.com), R.T @ Jw[b.frame]))
+        return out
+
+    def mass_matrix_expr(self, q: Any) -> Any:
+        """M_A(q) of eq. (13): sum_i F_i^T M_i F_i of eq. (7), body-fixed angular velocities."""
+        M = ca.SX.zeros(3, 3)
+        for b, p, Jb in self._body_terms(q):
+            Jv = ca.jacobian(p, q)
+            M += b.mass * (Jv.T @ Jv) + Jb.T @ ca.diag(ca.DM(b.inertia)) @ Jb
+        return M
+
+    def potential_expr(self, q: Any) -> Any:
+        """Gravitational potential V(q) = sum m g z_com [J]."""
+        return sum(b.mass * self.params.gravity * p[2] for b, p, _ in self._body_terms(q))
+
+    def friction_expr(self, dq_M: Any) -> Any:
+        """Q_F(dq_M) of eq. (12): viscous plus tanh-smoothed Coulomb friction (link side)."""
+        return ca.DM(self.friction_viscous) * dq_M + ca.DM(self.friction_coulomb) * ca.tanh(
+            dq_M / COULOMB_SMOOTHING
+        )
+
+    def link_torque_expr(self, q: Any, dq: Any, ddq: Any) -> Any:
+        """Q_A = M_A q'' + G_A q' - Q_G,A of eq. (13) by the Projection Equation (2):
+        sum_i F_i^T (M_i y''_i + G_i y'_i - Q_i^e), linear and angular momenta of every body
+        in its own frame (angular) and the world frame (linear, gravity in Q^e)."""
+        g = ca.DM([0.0, 0.0, self.params.gravity])
+        out = ca.SX.zeros(3)
+        for b, p, Jb in self._body_terms(q):
+            if b.mass:
+                Jv = ca.jacobian(p, q)
+                a = Jv @ ddq + ca.jtimes(Jv @ dq, q, dq)
+                out += b.mass * (Jv.T @ (a + g))
+            if np.any(b.inertia):
+                inertia = ca.DM(b.inertia)
+                w = Jb @ dq
+                alpha = Jb @ ddq + ca.jtimes(w, q, dq)
+                out += Jb.T @ (inertia * alpha + ca.cross(w, inertia * w))
+        return out
+
+    # ---- compiled functions -----------------------------------------------------------------
+    @cached_property
+    def functions(self) -> dict[str, ca.Function]:
+        """CasADi functions (SX) of the model; inputs are 3-vectors unless noted."""
+        z = [_sym(f"z{k}") for k in range(5)]
+        Q_A_d = time_derivatives(self.link_torque_expr(z[0], z[1], z[2]), z, 2)
+        Kinv = ca.DM(1.0 / self.K)
+        q_M = z[0] + Kinv * Q_A_d[0]
+        dq_M = z[1] + Kinv * Q_A_d[1]
+        ddq_M = z[2] + Kinv * Q_A_d[2]
+        Q_M = ca.DM(self.M_M) * ddq_M + Q_A_d[0] + self.friction_expr(dq_M)
+        flat_out = ca.cse(
+            [q_M, dq_M, ddq_M, Q_M, Q_M / ca.DM(self.params.drives.gear_ratio), *Q_A_d]
+        )
+        flat = ca.Function("flat", z, flat_out, [f"z{k}" for k in range(5)], list(FLAT_OUTPUTS))
+
+        q, dq, ddq = _sym("q"), _sym("dq"), _sym("ddq")
+        M = self.mass_matrix_expr(q)
+        Q_G = -ca.gradient(self.potential_expr(q), q)
+        gyro = self.link_torque_expr(q, dq, ca.DM.zeros(3)) - self.link_torque_expr(
+            q, ca.DM.zeros(3), ca.DM.zeros(3)
+        )
+
+        x = ca.SX.sym("x", 12)  # (q_M, dq_M, q_A, dq_A)
+        u = _sym("Q_M")
+        xq_M, xdq_M, xq_A, xdq_A = x[0:3], x[3:6], x[6:9], x[9:12]
+        Q_A = ca.DM(self.K) * (xq_M - xq_A)
+        Mx = self.mass_matrix_expr(xq_A)
+        hx = self.link_torque_expr(xq_A, xdq_A, ca.DM.zeros(3))  # G_A dq_A - Q_G,A
+        ddq_A = ca.solve(Mx, Q_A - hx)
+        ddq_Mx = (u - Q_A - self.friction_expr(xdq_M)) / ca.DM(self.M_M)
+        rhs = ca.Function(
+            "rhs", [x, u], [ca.vertcat(xdq_M, ddq_Mx, xdq_A, ddq_A)], ["x", "Q_M"], ["dx"]
+        )
+        energy = (
+            0.5 * ca.dot(xdq_M, ca.DM(self.M_M) * xdq_M)
+            + 0.5 * ca.dot(xdq_A, Mx @ xdq_A)
+            + self.potential_expr(xq_A)
+            + 0.5 * ca.dot(xq_M - xq_A, ca.DM(self.K) * (xq_M - xq_A))
+        )
+
+        return {
+            "flat": flat,
+            "M_A": ca.Function("M_A", [q], [M], ["q"], ["M_A"]),
+            "Q_G": ca.Function("Q_G", [q], [Q_G], ["q"], ["Q_G"]),
+            "gyro": ca.Function("gyro", [q, dq], [gyro], ["q", "dq"], ["G_A_dq"]),
+            "Q_A_inv": ca.Function(
+                "Q_A_inv",
+                [q, dq, ddq],
+                [self.link_torque_expr(q, dq, ddq)],
+                ["q", "dq", "ddq"],
+                ["Q_A"],
+            ),
+            "imu": self._imu_function(),
+            "rhs": rhs,
+            "energy": ca.Function("energy", [x], [energy], ["x"], ["E"]),
+        }
+
+    @cached_property
+    def flat_compiled(self) -> MappedEvaluator:
+        """The flatness map compiled to C (cached on disk, see :mod:`flexsim.codegen`)."""
+        return MappedEvaluator(compile_function(self.functions["flat"], enabled=self.compiled))
+
+    def _imu_function(self) -> ca.Function:
+        kin = self.kinematics
+        q = [_sym(f"q{k}") for k in range(3)]  # q_A, dq_A, ddq_A
+        _, R1, R2 = kin.frames(q[0])
+        s = self.params.sensors
+        p1 = kin.elbow(q[0]) + R1 @ ca.DM(s.imu_elbow_offset)
+        p2 = kin.tcp(q[0]) + R2 @ ca.DM(s.imu_tcp_offset)
+        a1w = time_derivatives(p1, q, 2)[2]
+        a2w = time_derivatives(p2, q, 2)[2]
+        g = ca.DM([0.0, 0.0, self.params.gravity])  # an accelerometer at rest reads +g up
+        _, Jw1, Jw2 = kin.angular_jacobians(q[0])
+        return ca.Function(
+            "imu",
+            q,
+            [a1w, a2w, R1.T @ (a1w + g), R2.T @ (a2w + g), R1.T @ Jw1 @ q[1], R2.T @ Jw2 @ q[1]],
+            ["q_A", "dq_A", "ddq_A"],
+            list(IMU_OUTPUTS),
+        )
+
+    # ---- numeric evaluation -----------------------------------------------------------------
+    def flat_outputs(self, z: ArrayLike) -> dict[str, FloatArray]:
+        """Eqs. (15)-(16) at many samples.
+
+        Args:
+            z: (5, n, 3) or (5, 3): q_A and its time derivatives 1..4.
+
+        Returns:
+            :data:`FLAT_OUTPUTS` -> (n, 3) (or (3,)): q_M, dq_M, ddq_M, Q_M (link side),
+            Q_M_motor (= Q_M / i), Q_A, dQ_A, ddQ_A.
+        """
+        za = np.asarray(z, dtype=float)
+        if za.ndim not in (2, 3) or za.shape[0] != 5 or za.shape[-1] != 3:
+            raise ValueError(f"z must have shape (5, n, 3) or (5, 3), got {za.shape}")
+        zz = za if za.ndim == 3 else za[:, None, :]
+        out = self.flat_compiled(*zz)
+        res = dict(zip(FLAT_OUTPUTS, out, strict=True))
+        return res if za.ndim == 3 else {k: v[0] for k, v in res.items()}
+
+    def imu(self, q_A: ArrayLike, dq_A: ArrayLike, ddq_A: ArrayLike) -> dict[str, FloatArray]:
+        """Accelerations and rates at the IMU points, :data:`IMU_OUTPUTS` -> (n, 3)."""
+        qs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (q_A, dq_A, ddq_A)]
+        out = self.functions["imu"](*[a.T for a in qs])
+        res = {k: np.asarray(v).T for k, v in zip(IMU_OUTPUTS, out, strict=True)}
+        return res if np.ndim(q_A) == 2 else {k: v[0] for k, v in res.items()}
+
+    def mass_matrix(self, q_A: ArrayLike) -> FloatArray:
+        return np.asarray(self.functions["M_A"](np.asarray(q_A, dtype=float)))
+
+    def gravity_torque(self, q_A: ArrayLike) -> FloatArray:
+        """Q_G,A(q_A) = -dV/dq_A [N m] (the static Q_A is its negative)."""
+        return np.asarray(self.functions["Q_G"](np.asarray(q_A, dtype=float))).ravel()
+
+    def static_state(self, q_A: ArrayLike) -> FloatArray:
+        """Equilibrium state (q_M, 0, q_A, 0) holding q_A against gravity: K (q_M - q_A) = -Q_G."""
+        qa = np.asarray(q_A, dtype=float)
+        q_M = qa - self.gravity_torque(qa) / self.K
+        return np.concatenate([q_M, np.zeros(3), qa, np.zeros(3)])
+
+    def consistent_state(self, z: ArrayLike) -> FloatArray:
+        """State (q_M, dq_M, q_A, dq_A) that matches a flat-output sample z (5, 3)."""
+        za = np.asarray(z, dtype=float)
+        f = self.flat_outputs(za)
+        return np.concatenate([f["q_M"], f["dq_M"], za[0], za[1]])
+
+    def rhs(self, x: ArrayLike, Q_M: ArrayLike) -> FloatArray:
+        """Forward dynamics dx/dt for the state x = (q_M, dq_M, q_A, dq_A), Q_M link side."""
+        return np.asarray(
+            self.functions["rhs"](np.asarray(x, float), np.asarray(Q_M, float))
+        ).ravel()
+
+    def energy(self, x: ArrayLike) -> float:
+        """Kinetic + gravitational + spring energy of state x [J] (conserved without Q_M, Q_F)."""
+        return float(self.functions["energy"](np.asarray(x, dtype=float)))
+
+    def simulate(
+        self,
+        t_span: tuple[float, float],
+        x0: ArrayLike,
+        Q_M: Callable[[float, FloatArray], ArrayLike] | None = None,
+        *,
+        t_eval: ArrayLike | None = None,
+        rtol: float = 1e-10,
+        atol: float = 1e-12,
+        method: str = "DOP853",
+    ) -> tuple[FloatArray, FloatArray]:
+        """Integrate the forward dynamics of eqs. (12)-(14) with scipy's ``solve_ivp``.
+
+        Args:
+            t_span: (t0, t1) [s].
+            x0: initial state (12,) = (q_M, dq_M, q_A, dq_A).
+            Q_M: link-side motor torque as a function of (t, x); zero when omitted.
+
+        Returns:
+            (t (n,), x (n, 12)).
+
+        Raises:
+            RuntimeError: if the integration fails (message: the solver's reason and the time).
+        """
+        from scipy.integrate import solve_ivp
+
+        f = self.functions["rhs"]
+        zero = np.zeros(3)
+
+        def fun(t: float, x: FloatArray) -> FloatArray:
+            u = zero if Q_M is None else np.asarray(Q_M(t, x), dtype=float)
+            return np.asarray(f(x, u)).ravel()
+
+        sol = solve_ivp(
+            fun,
+            t_span,
+            np.asarray(x0, dtype=float),
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
+        )
+        if not sol.success:
+            raise RuntimeError(
+                f"reduced-model integration failed at t = {sol.t[-1]:.6g} s: {sol.message}"
+            )
+        return sol.t, sol.y.T
+
+
+def build_reduced_model(
+    params: RobotParams, *, K: ArrayLike | None = None, compiled: bool = True
+) -> ReducedModel:
+    """The reduced model of eqs. (12)-(14) for ``params``.
+
+    Args:
+        K: lumped stiffness (3,) [N m/rad]; default ``params.stiffness`` (the identified value
+            from ``models/reduced.toml`` when present, else the parameter file's estimate).
+    """
+    Kv = np.asarray(params.stiffness if K is None else K, dtype=float)
+    if Kv.shape != (3,) or not np.all(np.isfinite(Kv)) or np.any(Kv <= 0):
+        raise ValueError(
+            f"K must be 3 positive stiffnesses [N m/rad], got {np.asarray(K).tolist()}"
+        )
+    d = params.drives
+    return ReducedModel(
+        params=params,
+        K=Kv,
+        M_M=np.asarray(d.rotor_inertia, dtype=float),
+        friction_viscous=np.asarray(d.friction_viscous, dtype=float),
+        friction_coulomb=np.asarray(d.friction_coulomb, dtype=float),
+        compiled=compiled,
+    )

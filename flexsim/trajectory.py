@@ -1,0 +1,213 @@
+"""The Trajectory type: a desired flat output q_A,d(t) and all that eqs. (15)-(18) derive from it.
+
+Format (``.npz``, see DESIGN.md): ``t`` (n,); ``q_A``, ``dq_A``, ``ddq_A``, ``d3q_A``, ``d4q_A``,
+``q_M``, ``dq_M``, ``ddq_M``, ``Q_M`` (link side), ``Q_A``, ``dQ_A`` (n, 3); optional ``sigma``
+(n, 4: sigma and its derivatives 1..3), ``tcp`` (n, 3); ``meta`` a JSON string.
+
+Producers implement :class:`FlatOutputSource` (exact evaluation of z = q_A and its derivatives
+at any time), so :func:`sample_trajectory` samples them exactly at any rate.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from flexsim.reduced import ReducedModel
+
+__all__ = [
+    "REQUIRED_FIELDS",
+    "FlatOutputSource",
+    "Trajectory",
+    "TrajectoryFileError",
+    "atomic_save_npz",
+    "sample_trajectory",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: per-sample (n, 3) fields every trajectory has
+REQUIRED_FIELDS = (
+    "q_A", "dq_A", "ddq_A", "d3q_A", "d4q_A", "q_M", "dq_M", "ddq_M", "Q_M", "Q_A", "dQ_A",
+)  # fmt: skip
+OPTIONAL_FIELDS = {"sigma": 4, "tcp": 3}
+
+
+class TrajectoryFileError(ValueError):
+    """A trajectory file that is missing keys or has arrays of the wrong shape."""
+
+
+class FlatOutputSource(Protocol):
+    """Anything that evaluates the desired flat output exactly."""
+
+    @property
+    def duration(self) -> float: ...
+
+    def flat_output(self, t: FloatArray) -> FloatArray:
+        """z = q_A and its time derivatives 1..4 at times t (n,): shape (5, n, 3)."""
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-serialisable description for ``meta``."""
+        ...
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Sampled desired trajectory (link side; ``Q_M`` link side, ``Q_M / i`` on the motor)."""
+
+    t: FloatArray
+    q_A: FloatArray
+    dq_A: FloatArray
+    ddq_A: FloatArray
+    d3q_A: FloatArray
+    d4q_A: FloatArray
+    q_M: FloatArray
+    dq_M: FloatArray
+    ddq_M: FloatArray
+    Q_M: FloatArray
+    Q_A: FloatArray
+    dQ_A: FloatArray
+    sigma: FloatArray | None = None
+    tcp: FloatArray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        arrays = {k: getattr(self, k) for k in ("t", *REQUIRED_FIELDS, *OPTIONAL_FIELDS)}
+        _validate(arrays, "Trajectory")
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def z(self) -> FloatArray:
+        """Flat output and its derivatives, (5, n, 3)."""
+        return np.stack([self.q_A, self.dq_A, self.ddq_A, self.d3q_A, self.d4q_A])
+
+    def arrays(self) -> dict[str, FloatArray]:
+        out = {k: getattr(self, k) for k in ("t", *REQUIRED_FIELDS)}
+        for k in OPTIONAL_FIELDS:
+            if getattr(self, k) is not None:
+                out[k] = getattr(self, k)
+        return out
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write ``.npz`` atomically (temp file, then rename)."""
+        return atomic_save_npz(path, {**self.arrays(), "meta": np.array(json.dumps(self.meta))})
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Trajectory:
+        """Read a trajectory file; :class:`TrajectoryFileError` names a missing key or bad shape."""
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                files = dict(data.items())
+        except FileNotFoundError:
+            raise TrajectoryFileError(f"trajectory file {p} does not exist") from None
+        except (OSError, ValueError) as e:
+            raise TrajectoryFileError(f"{p} is not a trajectory .npz file: {e}") from None
+        missing = [k for k in ("t", *REQUIRED_FIELDS) if k not in files]
+        if missing:
+            raise TrajectoryFileError(f"{p}: missing key(s) {missing}")
+        meta: dict[str, Any] = {}
+        if "meta" in files:
+            try:
+                meta = json.loads(str(files["meta"]))
+            except json.JSONDecodeError as e:
+                raise TrajectoryFileError(f"{p}: 'meta' is not valid JSON: {e}") from None
+        kwargs: dict[str, Any] = {k: files[k] for k in ("t", *REQUIRED_FIELDS)}
+        kwargs.update({k: files.get(k) for k in OPTIONAL_FIELDS})
+        try:
+            return cls(**kwargs, meta=meta)
+        except TrajectoryFileError as e:
+            raise TrajectoryFileError(f"{p}: {e}") from None
+
+
+def _validate(arrays: dict[str, Any], where: str) -> None:
+    t = arrays["t"]
+    if t is None or np.ndim(t) != 1 or len(t) < 2:
+        raise TrajectoryFileError(
+            f"{where}: 't' must have shape (n,) with n >= 2, got {np.shape(t)}"
+        )
+    n = len(t)
+    if not np.all(np.diff(t) > 0):
+        raise TrajectoryFileError(f"{where}: 't' must be strictly increasing")
+    for k in REQUIRED_FIELDS:
+        if np.shape(arrays[k]) != (n, 3):
+            raise TrajectoryFileError(
+                f"{where}: '{k}' must have shape ({n}, 3), got {np.shape(arrays[k])}"
+            )
+    for k, width in OPTIONAL_FIELDS.items():
+        if arrays[k] is not None and np.shape(arrays[k]) != (n, width):
+            raise TrajectoryFileError(
+                f"{where}: '{k}' must have shape ({n}, {width}), got {np.shape(arrays[k])}"
+            )
+    for k, v in arrays.items():
+        if v is not None and not np.all(np.isfinite(v)):
+            raise TrajectoryFileError(f"{where}: '{k}' contains NaN or inf")
+
+
+def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
+    """Save ``arrays`` to ``path`` (.npz) through a temporary file in the same folder."""
+    p = Path(path)
+    if p.suffix != ".npz":
+        raise ValueError(f"output file must end in .npz, got {p}")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=".npz.tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p
+
+
+def sample_trajectory(
+    model: ReducedModel,
+    source: FlatOutputSource,
+    *,
+    dt: float | None = None,
+    t: ArrayLike | None = None,
+    sigma: FloatArray | None = None,
+    meta: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Sample ``source`` exactly and fill every field from the flatness maps (15)-(16).
+
+    Args:
+        dt: sample period (default: the control cycle, 400 us); the last sample is at the end.
+        t: explicit sample times instead of ``dt``.
+        sigma: (n, 4) path coordinate samples to store (path-constrained producers).
+    """
+    if t is None:
+        step = model.params.sensors.control_cycle if dt is None else float(dt)
+        if step <= 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        n = int(np.ceil(source.duration / step - 1e-9)) + 1
+        times = np.minimum(np.arange(n) * step, source.duration)
+    else:
+        times = np.asarray(t, dtype=float)
+    z = source.flat_output(times)
+    f = model.flat_outputs(z)
+    _, tcp = model.kinematics.fk(z[0])
+    info = {
+        **source.describe(),
+        "params_digest": model.params.digest(),
+        "K": model.K.tolist(),
+        "dt": float(times[1] - times[0]) if len(times) > 1 else 0.0,
+        **(meta or {}),
+    }
+    return Trajectory(
+        t=times, q_A=z[0], dq_A=z[1], ddq_A=z[2], d3q_A=z[3], d4q_A=z[4],
+        q_M=f["q_M"], dq_M=f["dq_M"], ddq_M=f["ddq_M"], Q_M=f["Q_M"], Q_A=f["Q_A"],
+        dQ_A=f["dQ_A"], sigma=sigma, tcp=tcp, meta=info,
+    )  # fmt: skip

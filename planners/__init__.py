@@ -1,0 +1,1 @@
+"""Trajectory planners: polynomial references, time-optimal PCTOM / PTPTOM, TOPP-RA baseline."""
