@@ -54,6 +54,97 @@ def _cmd_plan_poly(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mjcf_options(args: argparse.Namespace) -> object:
+    from flexsim.mjcf import MjcfOptions
+
+    return MjcfOptions(segments=args.segments, torsion=not args.no_torsion,
+                       timestep=args.timestep, integrator=args.integrator)  # fmt: skip
+
+
+def _cmd_model_build(args: argparse.Namespace) -> int:
+    from flexsim.mjcf import write_model_xml
+    from flexsim.params import load_params
+
+    out = write_model_xml(load_params(args.params), args.out, _mjcf_options(args))  # type: ignore[arg-type]
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_model_validate(args: argparse.Namespace) -> int:
+    from flexsim.params import load_params
+    from flexsim.validate import validate_beam
+
+    rows = validate_beam(load_params(args.params), tuple(args.segments_list))
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rows], indent=1))
+        return 0
+    print("clamped link (length and tube of link 1) against Euler-Bernoulli")
+    print(f"{'quantity':<26} {'N':>3} {'model':>13} {'analytic':>13} {'error %':>9}")
+    for r in rows:
+        print(f"{r.quantity:<26} {r.N:>3} {r.model:>13.6g} {r.analytic:>13.6g} "
+              f"{r.error_pct:>+9.3f}")  # fmt: skip
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from flexsim.identify import identify, write_reduced_toml
+    from flexsim.params import load_params
+
+    params = load_params(args.params, reduced_path=None)
+    res = identify(params, options=_mjcf_options(args))  # type: ignore[arg-type]
+    written = None if args.no_write else write_reduced_toml(res, args.out)
+    if args.json:
+        print(json.dumps({**res.as_dict(), "written": str(written) if written else None},
+                         indent=1))  # fmt: skip
+        return 0
+    np_K = res.K
+    print("identified K [N m/rad] (eq. 14):")
+    for row in np_K:
+        print("   " + "  ".join(f"{v:10.1f}" for v in row))
+    print("spread over the poses [%]: " + ", ".join(f"{res.K_spread_pct[i, i]:.1f}"
+                                                    for i in range(3)))  # fmt: skip
+    print(
+        f"{'sigma':>5}  {'MJCF matched [Hz]':<24} {'reduced [Hz]':<24} {'error %':<22} "
+        "gravity err %"
+    )
+    for p in res.poses:
+        print(f"{p.sigma:>5.2f}  {_vec(p.eig_matched_mjcf_hz):<24} {_vec(p.eig_reduced_hz):<24} "
+              f"{_vec(p.eig_error_pct, '+.1f'):<22} {p.gravity_error_pct:.4f}")  # fmt: skip
+    if written:
+        print(f"wrote {written}")
+    return 0
+
+
+def _vec(v: object, fmt: str = ".3f") -> str:
+    return " ".join(format(float(x), fmt) for x in v)  # type: ignore[attr-defined]
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import os
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print("flexsim view: no display (DISPLAY / WAYLAND_DISPLAY unset); the viewer needs one. "
+              "Open models/elrob.xml in MuJoCo's viewer on a machine with a screen, or record a "
+              "run with rerun instead.", file=sys.stderr)  # fmt: skip
+        return 1
+    import mujoco.viewer
+
+    from flexsim.mjcf import build_robot
+    from flexsim.params import load_params
+
+    robot = build_robot(load_params(args.params), _mjcf_options(args))  # type: ignore[arg-type]
+    mujoco.viewer.launch(robot.model)
+    return 0
+
+
+def _add_mjcf_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--segments", type=int, default=8, help="segments per link (default 8)")
+    p.add_argument("--no-torsion", action="store_true", help="no torsion hinges in the beams")
+    p.add_argument("--timestep", type=float, default=2e-4, help="physics step [s] (2e-4)")
+    p.add_argument("--integrator", default="implicitfast",
+                   help="implicitfast (default), euler, implicit, rk4")  # fmt: skip
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="flexsim",
@@ -65,11 +156,32 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    model = sub.add_parser("model", help="the robot model: parameters")
+    model = sub.add_parser("model", help="the robot model: parameters, MJCF, validation")
     msub = model.add_subparsers(dest="model_command", required=True)
     mp = msub.add_parser("params", help="print the parameter table with units and derived values")
     mp.add_argument("--json", action="store_true", help="print JSON rows {name, value, unit}")
     mp.set_defaults(func=_cmd_model_params)
+    mb = msub.add_parser("build", help="write the MJCF robot (default models/elrob.xml)")
+    mb.add_argument("--out", type=Path, default=None, help="output .xml file")
+    _add_mjcf_options(mb)
+    mb.set_defaults(func=_cmd_model_build)
+    mv = msub.add_parser("validate", help="composite beam against Euler-Bernoulli theory")
+    mv.add_argument("--json", action="store_true", help="print JSON rows")
+    mv.add_argument("--segments-list", type=int, nargs="+", default=[4, 8, 16],
+                    help="segment counts to compare (default 4 8 16)")  # fmt: skip
+    mv.set_defaults(func=_cmd_model_validate)
+
+    ident = sub.add_parser("identify", help="identify the reduced model's K from the MJCF robot")
+    ident.add_argument("--json", action="store_true", help="print JSON")
+    ident.add_argument("--out", type=Path, default=None,
+                       help="output file (default models/reduced.toml)")  # fmt: skip
+    ident.add_argument("--no-write", action="store_true", help="only print, write nothing")
+    _add_mjcf_options(ident)
+    ident.set_defaults(func=_cmd_identify)
+
+    view = sub.add_parser("view", help="open the MJCF robot in MuJoCo's viewer (needs a display)")
+    _add_mjcf_options(view)
+    view.set_defaults(func=_cmd_view)
 
     plan = sub.add_parser("plan", help="plan a trajectory and write it as .npz")
     psub = plan.add_subparsers(dest="planner", required=True)

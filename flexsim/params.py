@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DEFAULT_PARAMS_PATH",
+    "REDUCED_KEYS",
     "SCHEMA",
     "Bodies",
     "Drives",
@@ -106,7 +107,10 @@ SCHEMA: dict[str, _Spec] = {
     "path.end": _Spec("m", (3,), "any"),
     "path.elbow_up": _Spec("1", (), "bool"),
     "reduced.stiffness": _Spec("N*m/rad", (3,), "pos"),
+    "reduced.stiffness_coupling": _Spec("N*m/rad", (3,), "any"),
 }
+#: keys that ``models/reduced.toml`` (written by ``flexsim identify``) replaces
+REDUCED_KEYS = ("reduced.stiffness", "reduced.stiffness_coupling")
 
 
 def _frozen(a: Any) -> FloatArray:
@@ -257,7 +261,7 @@ class RobotParams:
     sensors: Sensors
     limits: Limits
     path: PathSpec
-    stiffness: FloatArray  # reduced-model K of eq. (14), diagonal
+    stiffness: FloatArray  # reduced-model K of eq. (14), (3, 3) symmetric positive definite
     stiffness_source: str
     values: Mapping[str, Any] = field(repr=False)  # flat key -> value table it was built from
 
@@ -275,6 +279,13 @@ class RobotParams:
     def digest(self) -> str:
         """SHA-256 of the canonical value table: the cache key of everything built from it."""
         canon = json.dumps(_jsonable(self.values), sort_keys=True)
+        return hashlib.sha256(canon.encode()).hexdigest()
+
+    def robot_digest(self) -> str:
+        """SHA-256 of the robot's values without the reduced-model K (what the MJCF robot and
+        the identification of K depend on)."""
+        vals = {k: v for k, v in self.values.items() if k not in REDUCED_KEYS}
+        canon = json.dumps(_jsonable(vals), sort_keys=True)
         return hashlib.sha256(canon.encode()).hexdigest()
 
 
@@ -336,6 +347,20 @@ def _check_value(key: str, value: Any, spec: _Spec) -> Any:
     if spec.check == "nonneg" and np.any(arr < 0):
         raise ParameterError(f"parameter '{key}' = {value!r} must be >= 0")
     return float(arr) if spec.shape == () else arr
+
+
+def _stiffness_matrix(diag: FloatArray, coupling: FloatArray) -> FloatArray:
+    """K of eq. (14) from its diagonal and the couplings (K12, K13, K23); must be SPD."""
+    K = np.diag(diag)
+    K[0, 1] = K[1, 0] = coupling[0]
+    K[0, 2] = K[2, 0] = coupling[1]
+    K[1, 2] = K[2, 1] = coupling[2]
+    if np.linalg.eigvalsh(K).min() <= 0:
+        raise ParameterError(
+            f"parameters 'reduced.stiffness' = {diag.tolist()} and 'reduced.stiffness_coupling' "
+            f"= {coupling.tolist()} give a stiffness matrix that is not positive definite"
+        )
+    return _frozen(K)
 
 
 def _build(values: Mapping[str, Any], name: str, stiffness_source: str) -> RobotParams:
@@ -405,7 +430,7 @@ def _build(values: Mapping[str, Any], name: str, stiffness_source: str) -> Robot
             end=_frozen(v["path.end"]),
             elbow_up=bool(v["path.elbow_up"]),
         ),
-        stiffness=_frozen(v["reduced.stiffness"]),
+        stiffness=_stiffness_matrix(v["reduced.stiffness"], v["reduced.stiffness_coupling"]),
         stiffness_source=stiffness_source,
         values={k: _jsonable(values[k]) for k in SCHEMA},
     )
@@ -458,14 +483,13 @@ def load_params(
         reduced_path = cand if cand.exists() else None
     if reduced_path is not None:
         rvals, runits = _flatten_file(_read_toml(Path(reduced_path)), str(reduced_path))
-        if "reduced.stiffness" not in rvals:
-            raise ParameterError(f"{reduced_path}: missing key 'reduced.stiffness'")
-        if runits["reduced.stiffness"] != SCHEMA["reduced.stiffness"].unit:
-            raise ParameterError(
-                f"{reduced_path}: key 'reduced.stiffness' has unit "
-                f"'{runits['reduced.stiffness']}', expected 'N*m/rad'"
-            )
-        values["reduced.stiffness"] = rvals["reduced.stiffness"]
+        for key in REDUCED_KEYS:
+            if key not in rvals:
+                raise ParameterError(f"{reduced_path}: missing key '{key}'")
+            if runits[key] != SCHEMA[key].unit:
+                raise ParameterError(f"{reduced_path}: key '{key}' has unit '{runits[key]}', "
+                                     f"expected '{SCHEMA[key].unit}'")  # fmt: skip
+            values[key] = rvals[key]
         stiffness_source = f"identified ({Path(reduced_path).name})"
     name = str(data.get("meta", {}).get("name", path.stem))
     params = _build(values, name, stiffness_source)
@@ -486,7 +510,7 @@ def with_overrides(params: RobotParams, overrides: Mapping[str, Any]) -> RobotPa
             )
         values[key] = _jsonable(value)
     source = params.stiffness_source
-    if "reduced.stiffness" in overrides:
+    if any(k in overrides for k in REDUCED_KEYS):
         source = "override"
     return _build(values, params.name, source)
 

@@ -108,14 +108,14 @@ def _bodies(params: RobotParams) -> list[_Body]:
 
 @dataclass(frozen=True)
 class ReducedModel:
-    """Eqs. (12)-(16) for one parameter set and one stiffness K (diagonal, link side).
+    """Eqs. (12)-(16) for one parameter set and one stiffness matrix K (symmetric, link side).
 
     Build with :func:`build_reduced_model`. Numeric methods take arrays of shape (3,) or (n, 3)
     and return the same leading shape.
     """
 
     params: RobotParams
-    K: FloatArray  # (3,) diagonal of K, eq. (14) [N m/rad]
+    K: FloatArray  # (3, 3) stiffness matrix of eq. (14), symmetric positive definite [N m/rad]
     M_M: FloatArray  # (3,) diagonal of M_M, eq. (12), link side [kg m^2]
     friction_viscous: FloatArray  # (3,) link side [N m s/rad]
     friction_coulomb: FloatArray  # (3,) link side [N m]
@@ -180,10 +180,10 @@ class ReducedModel:
         """CasADi functions (SX) of the model; inputs are 3-vectors unless noted."""
         z = [_sym(f"z{k}") for k in range(5)]
         Q_A_d = time_derivatives(self.link_torque_expr(z[0], z[1], z[2]), z, 2)
-        Kinv = ca.DM(1.0 / self.K)
-        q_M = z[0] + Kinv * Q_A_d[0]
-        dq_M = z[1] + Kinv * Q_A_d[1]
-        ddq_M = z[2] + Kinv * Q_A_d[2]
+        Kinv = ca.DM(np.linalg.inv(self.K))
+        q_M = z[0] + Kinv @ Q_A_d[0]
+        dq_M = z[1] + Kinv @ Q_A_d[1]
+        ddq_M = z[2] + Kinv @ Q_A_d[2]
         Q_M = ca.DM(self.M_M) * ddq_M + Q_A_d[0] + self.friction_expr(dq_M)
         flat_out = ca.cse(
             [q_M, dq_M, ddq_M, Q_M, Q_M / ca.DM(self.params.drives.gear_ratio), *Q_A_d]
@@ -200,7 +200,7 @@ class ReducedModel:
         x = ca.SX.sym("x", 12)  # (q_M, dq_M, q_A, dq_A)
         u = _sym("Q_M")
         xq_M, xdq_M, xq_A, xdq_A = x[0:3], x[3:6], x[6:9], x[9:12]
-        Q_A = ca.DM(self.K) * (xq_M - xq_A)
+        Q_A = ca.DM(self.K) @ (xq_M - xq_A)
         Mx = self.mass_matrix_expr(xq_A)
         hx = self.link_torque_expr(xq_A, xdq_A, ca.DM.zeros(3))  # G_A dq_A - Q_G,A
         ddq_A = ca.solve(Mx, Q_A - hx)
@@ -212,7 +212,7 @@ class ReducedModel:
             0.5 * ca.dot(xdq_M, ca.DM(self.M_M) * xdq_M)
             + 0.5 * ca.dot(xdq_A, Mx @ xdq_A)
             + self.potential_expr(xq_A)
-            + 0.5 * ca.dot(xq_M - xq_A, ca.DM(self.K) * (xq_M - xq_A))
+            + 0.5 * ca.dot(xq_M - xq_A, ca.DM(self.K) @ (xq_M - xq_A))
         )
 
         return {
@@ -292,7 +292,7 @@ class ReducedModel:
     def static_state(self, q_A: ArrayLike) -> FloatArray:
         """Equilibrium state (q_M, 0, q_A, 0) holding q_A against gravity: K (q_M - q_A) = -Q_G."""
         qa = np.asarray(q_A, dtype=float)
-        q_M = qa - self.gravity_torque(qa) / self.K
+        q_M = qa - np.linalg.solve(self.K, self.gravity_torque(qa))
         return np.concatenate([q_M, np.zeros(3), qa, np.zeros(3)])
 
     def consistent_state(self, z: ArrayLike) -> FloatArray:
@@ -366,13 +366,23 @@ def build_reduced_model(
     """The reduced model of eqs. (12)-(14) for ``params``.
 
     Args:
-        K: lumped stiffness (3,) [N m/rad]; default ``params.stiffness`` (the identified value
-            from ``models/reduced.toml`` when present, else the parameter file's estimate).
+        K: lumped stiffness [N m/rad], a (3,) diagonal or a symmetric positive definite (3, 3)
+            matrix; default ``params.stiffness`` (identified, from ``models/reduced.toml`` when
+            present, else the parameter file's estimate).
+        compiled: evaluate the flatness map as compiled C (needs a C compiler; cached).
     """
     Kv = np.asarray(params.stiffness if K is None else K, dtype=float)
-    if Kv.shape != (3,) or not np.all(np.isfinite(Kv)) or np.any(Kv <= 0):
+    if Kv.shape == (3,):
+        Kv = np.diag(Kv)
+    if (
+        Kv.shape != (3, 3)
+        or not np.all(np.isfinite(Kv))
+        or not np.allclose(Kv, Kv.T)
+        or np.linalg.eigvalsh(Kv).min() <= 0
+    ):
         raise ValueError(
-            f"K must be 3 positive stiffnesses [N m/rad], got {np.asarray(K).tolist()}"
+            "K must be 3 positive stiffnesses or a symmetric positive definite 3 x 3 matrix "
+            f"[N m/rad], got {np.asarray(K).tolist()}"
         )
     d = params.drives
     return ReducedModel(

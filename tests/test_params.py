@@ -150,11 +150,25 @@ def test_reduced_file_overrides_stiffness(tmp_path: Path) -> None:
     red = tmp_path / "reduced.toml"
     red.write_text(
         '[reduced]\nstiffness = { value = [1.0e4, 2.0e4, 3.0e4], unit = "N*m/rad", '
-        'source = "test" }\n'
+        'source = "test" }\nstiffness_coupling = { value = [0.0, 0.0, -5.0e3], '
+        'unit = "N*m/rad", source = "test" }\n'
     )
     p = load_params(DEFAULT_PARAMS_PATH, reduced_path=red)
-    assert p.stiffness.tolist() == [1.0e4, 2.0e4, 3.0e4]
+    np.testing.assert_array_equal(
+        p.stiffness, [[1.0e4, 0.0, 0.0], [0.0, 2.0e4, -5.0e3], [0.0, -5.0e3, 3.0e4]]
+    )
     assert "identified" in p.stiffness_source
-    assert load_params(DEFAULT_PARAMS_PATH, reduced_path=None).stiffness.tolist() != [
-        1.0e4, 2.0e4, 3.0e4,
-    ]  # fmt: skip
+    assert load_params(DEFAULT_PARAMS_PATH, reduced_path=None).stiffness[1, 2] == 0.0
+
+
+def test_reduced_file_missing_key(tmp_path: Path) -> None:
+    red = tmp_path / "reduced.toml"
+    red.write_text('[reduced]\nstiffness = { value = [1.0, 2.0, 3.0], unit = "N*m/rad", '
+                   'source = "test" }\n')  # fmt: skip
+    with pytest.raises(ParameterError, match=r"missing key 'reduced\.stiffness_coupling'"):
+        load_params(DEFAULT_PARAMS_PATH, reduced_path=red)
+
+
+def test_stiffness_matrix_must_be_positive_definite(params: RobotParams) -> None:
+    with pytest.raises(ParameterError, match="not positive definite"):
+        with_overrides(params, {"reduced.stiffness_coupling": [0.0, 0.0, 2.0e4]})

@@ -132,7 +132,7 @@ def test_flat_map_derivatives_match_finite_differences(model: ReducedModel, line
     # Q_M = M_M ddq_M + Q_A, and Q_A = K (q_M - q_A): eqs. (12), (14)
     z = ref.flat_output(t)
     f = model.flat_outputs(z)
-    np.testing.assert_allclose(f["Q_A"], model.K * (f["q_M"] - z[0]), atol=1e-9)
+    np.testing.assert_allclose(f["Q_A"], (f["q_M"] - z[0]) @ model.K.T, atol=1e-9)
     np.testing.assert_allclose(f["Q_M"], model.M_M * f["ddq_M"] + f["Q_A"], atol=1e-9)
     np.testing.assert_allclose(f["Q_M_motor"], f["Q_M"] / model.params.drives.gear_ratio)
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -94,37 +91,3 @@ def test_unreachable_path_names_sigma(line: Path) -> None:
         Path.line([1.4, 0.0, 0.0], [2.5, 0.0, 0.0], line.kinematics)
     with pytest.raises(ValueError, match="end points are equal"):
         Path.line([1.4, 0.0, 0.0], [1.4, 0.0, 0.0], line.kinematics)
-
-
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "flexsim.cli", *args], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
-
-
-def test_cli_plan_poly(tmp_path: FsPath) -> None:
-    out = tmp_path / "poly.npz"
-    res = _cli("plan", "poly", "--duration", "1.05", "--out", str(out))
-    assert res.returncode == 0, res.stderr
-    summary = json.loads(res.stdout)
-    assert summary["peak_tcp_acceleration_m_s2"] == pytest.approx(18.0, abs=0.05)
-    traj = Trajectory.load(out)
-    np.testing.assert_allclose(np.diff(traj.t), 400e-6, atol=1e-12)
-    assert len(traj.t) == 2626
-
-
-def test_cli_errors_are_clear(tmp_path: FsPath) -> None:
-    res = _cli("plan", "poly", "--duration", "-1", "--out", str(tmp_path / "x.npz"))
-    assert res.returncode == 2
-    assert "duration must be > 0 s, got -1.0" in res.stderr
-    assert "Traceback" not in res.stderr
-
-
-def test_cli_help_and_params() -> None:
-    res = _cli("--help")
-    assert res.returncode == 0 and "plan" in res.stdout and "model" in res.stdout
-    res = _cli("model", "params", "--json")
-    rows = {r["name"]: r for r in json.loads(res.stdout)}
-    assert rows["tube.youngs_modulus"]["unit"] == "Pa"
-    assert float(rows["derived.tube.section_modulus"]["value"]) == pytest.approx(
-        1.5476e-6, rel=1e-3
-    )

@@ -1,0 +1,94 @@
+"""The ``flexsim`` command line, run as a user would (a subprocess)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexsim.trajectory import Trajectory
+
+
+def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "flexsim.cli", *args], capture_output=True,
+                          text=True, timeout=300, env=env)  # fmt: skip
+
+
+def test_plan_poly(tmp_path: Path) -> None:
+    out = tmp_path / "poly.npz"
+    res = _cli("plan", "poly", "--duration", "1.05", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["peak_tcp_acceleration_m_s2"] == pytest.approx(18.0, abs=0.05)
+    traj = Trajectory.load(out)
+    np.testing.assert_allclose(np.diff(traj.t), 400e-6, atol=1e-12)
+    assert len(traj.t) == 2626
+
+
+def test_errors_are_clear(tmp_path: Path) -> None:
+    res = _cli("plan", "poly", "--duration", "-1", "--out", str(tmp_path / "x.npz"))
+    assert res.returncode == 2
+    assert "duration must be > 0 s, got -1.0" in res.stderr
+    assert "Traceback" not in res.stderr
+    res = _cli("model", "build", "--segments", "0", "--out", str(tmp_path / "x.xml"))
+    assert res.returncode == 2 and "segments must be an integer >= 1, got 0" in res.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[geometry\n")
+    res = _cli("--params", str(bad), "model", "params")
+    assert res.returncode == 2 and "not valid TOML" in res.stderr
+
+
+def test_help_and_params() -> None:
+    res = _cli("--help")
+    assert res.returncode == 0
+    for cmd in ("plan", "model", "identify", "view"):
+        assert cmd in res.stdout
+    res = _cli("model", "params", "--json")
+    rows = {r["name"]: r for r in json.loads(res.stdout)}
+    assert rows["tube.youngs_modulus"]["unit"] == "Pa"
+    W = float(rows["derived.tube.section_modulus"]["value"])
+    assert W == pytest.approx(1.5476e-6, rel=1e-3)
+
+
+def test_model_build(tmp_path: Path) -> None:
+    out = tmp_path / "robot.xml"
+    res = _cli("model", "build", "--segments", "4", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nu == 3 and m.nv == 3 + 3 + 2 * 4 * 3
+
+
+def test_model_validate_json() -> None:
+    res = _cli("model", "validate", "--json")
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)
+    assert {r["N"] for r in rows} == {4, 8, 16}
+    assert set(rows[0]) == {"quantity", "N", "model", "analytic", "error_pct"}
+    assert all(abs(r["error_pct"]) < 1.0 for r in rows if r["N"] == 8)
+
+
+def test_identify_json(tmp_path: Path) -> None:
+    out = tmp_path / "reduced.toml"
+    res = _cli("identify", "--json", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert np.shape(data["K"]) == (3, 3)
+    assert len(data["poses"]) >= 3
+    for pose in data["poses"]:
+        assert len(pose["eig_mjcf_hz"]) == 3 and len(pose["eig_reduced_hz"]) == 3
+        assert len(pose["q_M"]) == 3
+    assert out.exists() and "stiffness_coupling" in out.read_text()
+
+
+def test_view_without_display() -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    res = _cli("view", env=env)
+    assert res.returncode == 1
+    assert "no display" in res.stderr and "Traceback" not in res.stderr
