@@ -54,6 +54,72 @@ def _cmd_plan_poly(args: argparse.Namespace) -> int:
     return 0
 
 
+PAPER_TIMES = {"pctom": 0.797, "ptptom": 0.648}  # s, paper section "Results", with elastic bounds
+
+
+def _plan(kind: str, elastic: bool, grid: int, params_path: Path | None,
+          progress: bool) -> object:  # fmt: skip
+    from flexsim.params import load_params
+    from flexsim.path import Path as FlexPath
+    from flexsim.reduced import build_reduced_model
+    from planners.pctom import plan_pctom
+    from planners.ptptom import plan_ptptom
+    from planners.timeopt import PlannerOptions
+
+    params = load_params(params_path)
+    model = build_reduced_model(params)
+    options = PlannerOptions(N=grid, elastic_limits=elastic)
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    if kind == "pctom":
+        return plan_pctom(model, FlexPath.from_params(params), options, progress=say)
+    kin = model.kinematics
+    return plan_ptptom(model, kin.ik(params.path.start), kin.ik(params.path.end), options,
+                       progress=say)  # fmt: skip
+
+
+def _cmd_plan_timeopt(args: argparse.Namespace) -> int:
+    res = _plan(args.planner, not args.no_elastic_limits, args.grid, args.params, not args.json)
+    out = res.trajectory.save(args.out)  # type: ignore[attr-defined]
+    summary = res.summary()  # type: ignore[attr-defined]
+    if args.json:
+        print(json.dumps({k: summary[k] for k in ("t_e", "status", "iterations", "build_s",
+                                                   "solve_s")}))  # fmt: skip
+    else:
+        print(json.dumps({**summary, "out": str(out)}, indent=1))
+    return 0
+
+
+def _cmd_plan_table(args: argparse.Namespace) -> int:
+    rows = {}
+    for kind in ("pctom", "ptptom"):
+        for elastic in (True, False):
+            res = _plan(kind, elastic, args.grid, args.params, not args.json)
+            rows[f"{kind}_{'elastic' if elastic else 'none'}"] = res.summary()  # type: ignore[attr-defined]
+    ours = rows["pctom_elastic"]["t_e"], rows["ptptom_elastic"]["t_e"]
+    table = {
+        "cases": rows,
+        "paper": {"pctom_elastic": 0.797, "ptptom_elastic": 0.648, "improvement_pct": 18.7},
+        "improvement_pct": 100.0 * (ours[0] - ours[1]) / ours[0],
+    }
+    if args.json:
+        print(json.dumps(table, indent=1))
+        return 0
+    print(f"{'case':<16} {'t_e [s]':>9} {'paper [s]':>10} {'iters':>6} {'solve [s]':>10} "
+          "worst dense violation [% of bound]")  # fmt: skip
+    for name, r in rows.items():
+        paper = {"pctom_elastic": "0.797", "ptptom_elastic": "0.648"}.get(name, "-")
+        worst = max(r["violations_pct"].values())
+        print(f"{name:<16} {r['t_e']:>9.4f} {paper:>10} {r['iterations']:>6} "
+              f"{r['solve_s']:>10.2f} {worst:+.3f}")  # fmt: skip
+    print(f"PTPTOM faster than PCTOM (elastic bounds): {table['improvement_pct']:.1f} % "
+          "(paper 18.7 %)")  # fmt: skip
+    return 0
+
+
 def _mjcf_options(args: argparse.Namespace) -> object:
     from flexsim.mjcf import MjcfOptions
 
@@ -196,6 +262,22 @@ def _parser() -> argparse.ArgumentParser:
     )
     poly.add_argument("--out", type=Path, required=True, help="output .npz file")
     poly.set_defaults(func=_cmd_plan_poly)
+    for kind, doc in (("pctom", "path-constrained time-optimal motion along the line (eq. 29)"),
+                      ("ptptom", "point-to-point time-optimal motion (eq. 31)")):  # fmt: skip
+        tp = psub.add_parser(kind, help=doc)
+        tp.add_argument("--no-elastic-limits", action="store_true",
+                        help="without the |Q_A|, |dQ_A| bounds (the additional ones)")  # fmt: skip
+        tp.add_argument("--grid", type=int, default=100, help="control intervals N (default 100)")
+        tp.add_argument(
+            "--out", type=Path, required=True, help="output .npz (samples every 0.4 ms)"
+        )
+        tp.add_argument("--json", action="store_true",
+                        help='print {"t_e", "status", "iterations", "build_s", ...}')  # fmt: skip
+        tp.set_defaults(func=_cmd_plan_timeopt)
+    tab = psub.add_parser("table", help="the four cases against the paper's 0.797 / 0.648 s")
+    tab.add_argument("--grid", type=int, default=100, help="control intervals N (default 100)")
+    tab.add_argument("--json", action="store_true", help="print JSON")
+    tab.set_defaults(func=_cmd_plan_table)
     return p
 
 

@@ -20,13 +20,21 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["MappedEvaluator", "cache_dir", "compile_function"]
+__all__ = ["MappedEvaluator", "cache_dir", "compile_function", "compile_functions"]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
 
-#: -O1 keeps compile time of the large derivative code at a few seconds (-O2 and -O3 gain little)
-CFLAGS = ("-O1", "-fPIC", "-shared")
+#: compiler flags; the optimisation level is chosen by code size (see :func:`_opt_level`)
+CFLAGS = ("-fPIC", "-shared")
+#: above this many CasADi instructions gcc -O1 takes minutes (measured: 140k instructions,
+#: about 270 s), so large derivative code is compiled at -O0 (about 10x faster to compile,
+#: 2-3x slower to run, still far faster than CasADi's virtual machine)
+LARGE_CODE = 50_000
+
+
+def _opt_level(n_instructions: int) -> str:
+    return "-O0" if n_instructions > LARGE_CODE else "-O1"
 
 
 def cache_dir(sub: str = "") -> Path:
@@ -48,44 +56,46 @@ def _compiler() -> str | None:
 
 def compile_function(f: ca.Function, *, enabled: bool = True) -> ca.Function:
     """A compiled equivalent of ``f`` (same name, inputs and outputs), cached on disk."""
+    return compile_functions([f], enabled=enabled)[f.name()]
+
+
+def compile_functions(fs: list[ca.Function], *, enabled: bool = True) -> dict[str, ca.Function]:
+    """Compile several functions into one cached library; returns name -> function.
+
+    A function ``jac_<name>`` in the same library gives CasADi the derivatives of ``<name>``
+    (CasADi's naming rule for external functions)."""
     cc = _compiler()
     if not enabled or cc is None:
         if enabled:
-            log.warning("no C compiler found: %s runs in CasADi's virtual machine", f.name())
-        return f
+            log.warning("no C compiler found: %s run in CasADi's virtual machine",
+                        ", ".join(f.name() for f in fs))  # fmt: skip
+        return {f.name(): f for f in fs}
+    name = fs[0].name()
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-        cg.add(f)
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in fs:
+            cg.add(f)
         cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{f.name()}.c").read_text()
-    key = hashlib.sha256(
-        (src + cc + " ".join(CFLAGS) + ca.CasadiMeta.version()).encode()
-    ).hexdigest()[:20]
-    lib = cache_dir("codegen") / f"{f.name()}_{key}.so"
+        src = Path(tmp, f"{name}.c").read_text()
+    n_instr = sum(f.n_instructions() for f in fs if f.is_a("SXFunction"))
+    flags = [_opt_level(n_instr), *CFLAGS]
+    key = hashlib.sha256((src + cc + " ".join(flags) + ca.CasadiMeta.version()).encode())
+    lib = cache_dir("codegen") / f"{name}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
-        log.info(
-            "compiling %s (%d instructions) with %s; cached in %s",
-            f.name(),
-            f.n_instructions(),
-            cc,
-            lib.parent,
-        )
+        log.info("compiling %s (%d instructions) with %s; cached in %s", name, n_instr, cc,
+                 lib.parent)  # fmt: skip
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-            c_file = Path(tmp, f"{f.name()}.c")
+            c_file = Path(tmp, f"{name}.c")
             c_file.write_text(src)
             out = Path(tmp, lib.name)
-            res = subprocess.run(
-                [cc, *CFLAGS, str(c_file), "-o", str(out), "-lm"], capture_output=True, text=True
-            )
+            res = subprocess.run([cc, *flags, str(c_file), "-o", str(out), "-lm"],
+                                 capture_output=True, text=True)  # fmt: skip
             if res.returncode != 0:
-                log.warning(
-                    "compiling %s failed, using the virtual machine: %s",
-                    f.name(),
-                    res.stderr[-2000:],
-                )
-                return f
+                log.warning("compiling %s failed, using the virtual machine: %s", name,
+                            res.stderr[-2000:])  # fmt: skip
+                return {f.name(): f for f in fs}
             os.replace(out, lib)
-    return ca.external(f.name(), str(lib))
+    return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
 
 
 class MappedEvaluator:

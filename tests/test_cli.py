@@ -92,3 +92,27 @@ def test_view_without_display() -> None:
     res = _cli("view", env=env)
     assert res.returncode == 1
     assert "no display" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_plan_pctom_json(tmp_path: Path) -> None:
+    out = tmp_path / "pctom.npz"
+    res = _cli("plan", "pctom", "--grid", "50", "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert set(data) == {"t_e", "status", "iterations", "build_s", "solve_s"}
+    assert data["status"] == "solved" and 0.6 < data["t_e"] < 1.0
+    traj = Trajectory.load(out)
+    assert traj.meta["kind"] == "pctom" and traj.meta["elastic_limits"] is True
+    assert traj.t[-1] == pytest.approx(data["t_e"])
+
+
+def test_plan_table_json() -> None:
+    res = _cli("plan", "table", "--grid", "50", "--json")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    cases = data["cases"]
+    assert set(cases) == {"pctom_elastic", "pctom_none", "ptptom_elastic", "ptptom_none"}
+    assert cases["pctom_elastic"]["t_e"] > cases["pctom_none"]["t_e"]
+    assert cases["ptptom_elastic"]["t_e"] < cases["pctom_elastic"]["t_e"]
+    assert data["paper"]["improvement_pct"] == 18.7
+    assert 5.0 < data["improvement_pct"] < 35.0

@@ -1,0 +1,710 @@
+"""Shared transcription of the time-optimal problems (29) PCTOM and (31) PTPTOM for IPOPT.
+
+Both problems drive an integrator chain (eq. 28: the path coordinate sigma, d = 1; eq. 30: the
+link angles q_A, d = 3) with a piecewise-constant fourth derivative on N equal intervals and a
+free final time t_e. They are written in normalised time tau = t / t_e in [0, 1], with the
+normalised derivatives s_j = x^(j) t_e^j and control v = x'''' t_e^4:
+
+* the dynamics become ``S_{k+1} = A S_k + B v_k`` with constant A, B (exact, :mod:`.spline`):
+  linear equality constraints, independent of t_e;
+* t_e enters only the path constraints, through x^(j) = s_j / t_e^j;
+* every decision variable is scaled by the magnitude of the degree-9 reference (the issue's
+  trials: unscaled, IPOPT needed 400-2,000 iterations and stopped up to 5 % off; scaled,
+  23-76).
+
+Path constraints (each normalised by its bound, so in [-1, 1]) are enforced at every node, at
+every interval mid-point, and Q_M (the only one that depends on the control, which jumps at
+the nodes) on both sides of each node. One SX function per point type is built once and mapped
+over the grid; IPOPT gets exact first and second derivatives from CasADi.
+
+Regularisation: where a Q_A or dQ_A bound is active the problem has singular arcs and the
+piecewise-constant control chatters. The objective adds ``rho * sum_k |dv_k / v_scale|^2``
+(variation of the scaled control between intervals, divided by N), which removes the
+chattering at a cost in t_e far below the solver tolerance at the default rho.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse
+from numpy.typing import NDArray
+
+from flexsim.codegen import compile_functions
+from flexsim.reduced import ReducedModel
+from flexsim.trajectory import Trajectory, sample_trajectory
+from planners.polynomial import rest_to_rest_polynomial
+from planners.spline import ChainSpline, chain_matrices
+
+__all__ = [
+    "BOUND_NAMES",
+    "POLY_SCALE",
+    "InfeasibleProblemError",
+    "PlanResult",
+    "PlannerOptions",
+    "PlanningError",
+    "SolveStatus",
+    "SplineSource",
+    "TimeOptimalProblem",
+    "chattering",
+    "make_result",
+    "solve",
+    "solve_refined",
+]
+
+log = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+#: the bounded quantities, in the order of the constraint rows of one point
+BOUND_NAMES = ("Q_M_motor", "dq_M", "d3q_A", "Q_A", "dQ_A")
+ELASTIC = ("Q_A", "dQ_A")
+#: magnitude of the normalised derivatives of the degree-9 reference, used as scales
+POLY_SCALE = np.array([1.0, 2.4609375, 9.371976, 78.75, 622.53])
+
+
+class PlanningError(RuntimeError):
+    """IPOPT did not converge (status, iterations and the most violated constraint named)."""
+
+
+class InfeasibleProblemError(ValueError):
+    """The bounds cannot be met (e.g. a bound below the static gravity torque somewhere)."""
+
+
+class SolveStatus(enum.Enum):
+    SOLVED = "solved"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of both time-optimal planners.
+
+    Attributes:
+        N: number of control intervals.
+        elastic_limits: add the |Q_A| and |dQ_A| bounds (the paper's "additional constraints").
+        regularization: weight rho of the control-variation penalty (see the module doc).
+        tol: IPOPT tolerance.
+        max_iter: IPOPT iteration limit.
+        coarse_N: mesh refinement: solve first with this many intervals, then double up to N,
+            each stage started from the previous solution (exactly representable on the finer
+            grid, a piecewise-constant control stays piecewise constant). None: solve at N
+            from the polynomial guess directly.
+        ipopt: further IPOPT options (override the defaults).
+    """
+
+    N: int = 100
+    elastic_limits: bool = True
+    regularization: float = 1e-6
+    tol: float = 1e-8
+    max_iter: int = 1000
+    coarse_N: int | None = None
+    ipopt: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.N, int) or self.N < 4:
+            raise ValueError(f"N must be an integer >= 4, got {self.N!r}")
+        if self.coarse_N is not None and self.coarse_N < 4:
+            raise ValueError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
+        if self.regularization < 0:
+            raise ValueError(f"regularization must be >= 0, got {self.regularization}")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A solved time-optimal problem: the trajectory and how it was obtained."""
+
+    kind: str
+    trajectory: Trajectory
+    spline: ChainSpline  # of sigma (PCTOM, d = 1) or q_A (PTPTOM, d = 3)
+    t_e: float
+    status: SolveStatus
+    ipopt_status: str
+    iterations: int
+    build_s: float
+    solve_s: float
+    violations_pct: dict[str, float]  # worst dense-grid excess over each bound, % of the bound
+    boundary_error: float  # worst deviation from the boundary conditions
+    path_deviation_m: float  # PCTOM: worst TCP distance from the path (0 for PTPTOM)
+    solution: dict[str, FloatArray]  # x, lam_g, lam_x for a warm start
+    options: PlannerOptions
+    problem: TimeOptimalProblem = field(repr=False, compare=False)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind, "t_e": self.t_e, "status": self.status.value,
+            "ipopt_status": self.ipopt_status, "iterations": self.iterations,
+            "build_s": self.build_s, "solve_s": self.solve_s, "N": self.options.N,
+            "elastic_limits": self.options.elastic_limits,
+            "violations_pct": self.violations_pct, "boundary_error": self.boundary_error,
+            "path_deviation_m": self.path_deviation_m,
+        }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TimeOptimalProblem:
+    """What distinguishes PCTOM from PTPTOM; :func:`solve` does the rest.
+
+    Attributes:
+        kind: "pctom" or "ptptom".
+        d: chain dimension (1 or 3).
+        z_of: symbolic map (chain derivatives x^(0..4) as d-vectors) -> z = q_A^(0..4).
+        z_numeric: the same numerically, (5, n, d) -> (5, n, 3).
+        x_start, x_end: chain state (4, d) at both ends (rest).
+        scale: (5, d) magnitude of the normalised derivatives s_0..s_4.
+        guess: (T, sigma-like reference) builder for the initial guess: tau (n,) -> (5, n, d)
+            normalised derivatives.
+        extra: optional symbolic extra constraints of a point (rows, lb, ub), e.g. dsigma >= 0.
+    """
+
+    kind: str
+    d: int
+    z_of: Callable[[list[Any]], list[Any]]
+    z_numeric: Callable[[FloatArray], FloatArray]
+    x_start: FloatArray
+    x_end: FloatArray
+    scale: FloatArray
+    guess: Callable[[FloatArray], FloatArray]
+    extra: Callable[[list[Any]], tuple[Any, FloatArray, FloatArray]] | None = None
+
+
+def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
+    lim = model.params.limits
+    return np.concatenate([np.asarray(getattr(lim, n), dtype=float) for n in names])
+
+
+@dataclass(frozen=True)
+class _PointType:
+    """One constraint function of a grid point and its exact derivatives, all (5 d + 1) inputs
+    u = (s_0..s_4, T) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) / du^2."""
+
+    g: ca.Function
+    jac: ca.Function
+    hess: ca.Function
+    lb: FloatArray
+    ub: FloatArray
+
+    @property
+    def m(self) -> int:
+        return int(self.g.size1_out(0))
+
+
+def _point_type(name: str, u: ca.SX, rows: ca.SX, lb: FloatArray, ub: FloatArray,
+                compiled: bool) -> _PointType:  # fmt: skip
+    lam = ca.SX.sym("lam", rows.shape[0])
+    J = ca.cse(ca.densify(ca.jacobian(rows, u)))
+    H = ca.hessian(ca.dot(lam, rows), u)[0]
+    out = ca.SX.sym("out", rows.shape[0])
+    fs = [
+        ca.Function(f"{name}_g", [u], [ca.cse(rows)]),
+        # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
+        # builds for the final multipliers) exists for the compiled function too
+        ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
+        ca.Function(f"{name}_jac", [u], [J]),
+        ca.Function(f"{name}_hess", [u, lam], [ca.cse(ca.densify(H))]),
+    ]
+    lib = compile_functions(fs, enabled=compiled)
+    return _PointType(lib[f"{name}_g"], lib[f"{name}_jac"], lib[f"{name}_hess"], lb, ub)
+
+
+def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointType:
+    """The constraint rows of one grid point with every bound (one compiled library per problem
+    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, then the
+    problem's extra rows. A solve sets the bounds it does not use to +-inf."""
+    d = problem.d
+    u = ca.SX.sym("u", 5 * d + 1)
+    T = u[5 * d]
+    s = [u[j * d : (j + 1) * d] for j in range(5)]
+    x = [s[j] / T**j for j in range(5)]
+    z = problem.z_of(x)
+    f = dict(zip(("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A"),
+                 model.functions["flat"](*z), strict=True))  # fmt: skip
+    quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
+                  "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
+    lim = ca.DM(_limits(model, BOUND_NAMES))
+    rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES]) / lim
+    lb, ub = -np.ones(rows.shape[0]), np.ones(rows.shape[0])
+    if problem.extra is not None:
+        e, elb, eub = problem.extra(s)
+        rows = ca.vertcat(rows, e)
+        lb, ub = np.concatenate([lb, elb]), np.concatenate([ub, eub])
+    return _point_type(f"{problem.kind}_point", u, rows, lb, ub, model.compiled)
+
+
+def _bounds(
+    point: _PointType, names: Sequence[str], qm_only: bool
+) -> tuple[FloatArray, FloatArray]:
+    """Row bounds of a point: the bounds in ``names`` (only Q_M,motor on a node's left side,
+    where only the control differs), +-inf for the others."""
+    lb, ub = point.lb.copy(), point.ub.copy()
+    for k, n in enumerate(BOUND_NAMES):
+        if n not in names or (qm_only and n != "Q_M_motor"):
+            lb[3 * k : 3 * k + 3] = -np.inf
+            ub[3 * k : 3 * k + 3] = np.inf
+    if qm_only:
+        lb[3 * len(BOUND_NAMES) :] = -np.inf
+        ub[3 * len(BOUND_NAMES) :] = np.inf
+    return lb, ub
+
+
+class _Grid:
+    """Index bookkeeping of the decision vector w = (T~, S~_0..S~_N, V~_0..V~_N-1), scaled:
+    T = T_guess T~, S_k[j d + i] = scale[j, i] S~ (normalised s_j of component i at node k),
+    V_k[i] = scale[4, i] V~."""
+
+    def __init__(self, d: int, N: int, scale: FloatArray, T_guess: float) -> None:
+        self.d, self.N, self.scale, self.T_guess = d, N, scale, T_guess
+        self.nw = 1 + 4 * d * (N + 1) + d * N
+        self.n_full = 2 * N + 1
+        self.n_lin = 4 * d * N + 8 * d
+
+    def iS(self, k: int, j: int, i: int) -> int:
+        return 1 + k * 4 * self.d + j * self.d + i
+
+    def iV(self, k: int, i: int) -> int:
+        return 1 + 4 * self.d * (self.N + 1) + k * self.d + i
+
+    def linear_constraints(self, x_start: FloatArray, x_end: FloatArray) -> tuple[ca.DM, ca.DM]:
+        """Exact chain steps S_k+1 = A S_k + B V_k and the rest conditions, each row divided
+        by the scale of its state component."""
+        d, N, sc = self.d, self.N, self.scale
+        A, B = chain_matrices(1.0 / N)
+        rows, cols, vals, rhs = [], [], [], []
+        r = 0
+        for k in range(N):
+            for j in range(4):
+                for i in range(d):
+                    for jj in range(4):
+                        if A[j, jj] != 0.0:
+                            rows.append(r)
+                            cols.append(self.iS(k, jj, i))
+                            vals.append(A[j, jj] * sc[jj, i] / sc[j, i])
+                    rows.append(r)
+                    cols.append(self.iV(k, i))
+                    vals.append(B[j] * sc[4, i] / sc[j, i])
+                    rows.append(r)
+                    cols.append(self.iS(k + 1, j, i))
+                    vals.append(-1.0)
+                    rhs.append(0.0)
+                    r += 1
+        for k, target in ((0, x_start), (N, x_end)):
+            for j in range(4):
+                for i in range(d):
+                    rows.append(r)
+                    cols.append(self.iS(k, j, i))
+                    vals.append(1.0)
+                    rhs.append(float(target[j, i]) / sc[j, i])
+                    r += 1
+        return _sparse(rows, cols, vals, (r, self.nw)), ca.DM(rhs)
+
+    def point_maps(self) -> tuple[ca.DM, ca.DM]:
+        """Constant matrices from w to the stacked point inputs u = (s_0..s_4, T): the full
+        points (node k right side, mid-points, final node) and the left sides of the nodes."""
+        d, N, sc = self.d, self.N, self.scale
+        nu = 5 * d + 1
+        Ah, Bh = chain_matrices(0.5 / N)
+        I4 = np.eye(4)
+
+        Triplets = list[list[Any]]
+
+        def add(pt: int, k: int, c: int, Am: FloatArray, Bm: FloatArray, acc: Triplets) -> None:
+            rows, cols, vals = acc
+            base = pt * nu
+            for j in range(4):
+                for i in range(d):
+                    for jj in range(4):
+                        if Am[j, jj] != 0.0:
+                            rows.append(base + j * d + i)
+                            cols.append(self.iS(k, jj, i))
+                            vals.append(Am[j, jj] * sc[jj, i])
+                    if Bm[j] != 0.0:
+                        rows.append(base + j * d + i)
+                        cols.append(self.iV(c, i))
+                        vals.append(Bm[j] * sc[4, i])
+            for i in range(d):
+                rows.append(base + 4 * d + i)
+                cols.append(self.iV(c, i))
+                vals.append(sc[4, i])
+            rows.append(base + 5 * d)
+            cols.append(0)
+            vals.append(self.T_guess)
+
+        acc_full: Triplets = [[], [], []]
+        zero = np.zeros(4)
+        for k in range(N):
+            add(k, k, k, I4, zero, acc_full)
+        for k in range(N):
+            add(N + k, k, k, Ah, Bh, acc_full)
+        add(2 * N, N, N - 1, I4, zero, acc_full)
+        acc_left: Triplets = [[], [], []]
+        for k in range(1, N):
+            add(k - 1, k, k - 1, I4, zero, acc_left)
+        full = _sparse(acc_full[0], acc_full[1], acc_full[2], (self.n_full * nu, self.nw))
+        left = _sparse(acc_left[0], acc_left[1], acc_left[2], ((N - 1) * nu, self.nw))
+        return full, left
+
+    def variation_matrix(self) -> ca.DM:
+        """R with (R w) = the differences of the scaled control between neighbouring intervals."""
+        rows, cols, vals = [], [], []
+        r = 0
+        for k in range(self.N - 1):
+            for i in range(self.d):
+                rows += [r, r]
+                cols += [self.iV(k + 1, i), self.iV(k, i)]
+                vals += [1.0, -1.0]
+                r += 1
+        return _sparse(rows, cols, vals, (r, self.nw))
+
+
+def _sparse(rows: list[int], cols: list[int], vals: list[float], shape: tuple[int, int]) -> ca.DM:
+    """A CasADi sparse constant from triplets (duplicates summed)."""
+    m = scipy.sparse.coo_matrix((vals, (rows, cols)), shape=shape).tocsc()
+    m.sum_duplicates()
+    sp = ca.Sparsity(shape[0], shape[1], m.indptr.tolist(), m.indices.tolist())
+    return ca.DM(sp, m.data.tolist())
+
+
+def solve(
+    problem: TimeOptimalProblem,
+    model: ReducedModel,
+    options: PlannerOptions,
+    *,
+    T_guess: float,
+    warm_start: PlanResult | None = None,
+    initial: ChainSpline | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[float, ChainSpline, dict[str, Any]]:
+    """Transcribe and solve; returns (t_e, chain spline, solver info).
+
+    The initial guess is ``warm_start`` (same N: primal and dual), else ``initial`` (a chain of
+    any N, sampled on this grid), else the problem's polynomial guess.
+
+    Raises:
+        PlanningError: IPOPT did not reach "Solve_Succeeded" ("Solved_To_Acceptable_Level"
+            counts as a failure), naming the most violated constraint.
+    """
+    say = progress or (lambda msg: log.info("%s", msg))
+    t0 = time.perf_counter()
+    d, N = problem.d, options.N
+    names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
+    say(f"{problem.kind}: building the constraint functions (compiled once, then cached)")
+    full = left = _point_type_for(problem, model)
+    lb_full, ub_full = _bounds(full, names, qm_only=False)
+    lb_left, ub_left = _bounds(full, names, qm_only=True)
+    grid = _Grid(d, N, problem.scale, T_guess)
+    nw = grid.nw
+    x = ca.MX.sym("x", nw)
+    p = ca.MX.sym("p", 0)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", grid.n_lin + full.m * grid.n_full + left.m * (N - 1))
+    D, b = grid.linear_constraints(problem.x_start, problem.x_end)
+    P_full, P_left = grid.point_maps()
+    nu = 5 * d + 1
+
+    def points(P: ca.DM, n: int) -> Any:
+        return ca.reshape(ca.mtimes(P, x), nu, n)
+
+    U_full, U_left = points(P_full, grid.n_full), points(P_left, N - 1)
+    G_full = full.g.map(grid.n_full)(U_full)
+    G_left = left.g.map(N - 1)(U_left)
+    g_expr = ca.vertcat(ca.mtimes(D, x) - b, ca.vec(G_full), ca.vec(G_left))
+
+    def blockdiag(blocks: Any, width: int) -> Any:
+        return ca.diagcat(*ca.horzsplit(blocks, width))
+
+    J_expr = ca.vertcat(
+        D,
+        ca.mtimes(blockdiag(full.jac.map(grid.n_full)(U_full), nu), P_full),
+        ca.mtimes(blockdiag(left.jac.map(N - 1)(U_left), nu), P_left),
+    )
+    o1, o2 = grid.n_lin, grid.n_lin + full.m * grid.n_full
+    L_full = ca.reshape(lam_g[o1:o2], full.m, grid.n_full)
+    L_left = ca.reshape(lam_g[o2:], left.m, N - 1)
+    Rm = grid.variation_matrix()
+    Hf = 2.0 * options.regularization / N * ca.mtimes(Rm.T, Rm)
+    H_expr = (
+        lam_f * Hf
+        + ca.mtimes([P_full.T, blockdiag(full.hess.map(grid.n_full)(U_full, L_full), nu), P_full])
+        + ca.mtimes([P_left.T, blockdiag(left.hess.map(N - 1)(U_left, L_left), nu), P_left])
+    )
+    e0 = np.zeros(nw)
+    e0[0] = 1.0
+    f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
+    grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
+    lbg = np.concatenate([np.zeros(grid.n_lin), np.tile(lb_full, grid.n_full),
+                          np.tile(lb_left, N - 1)])  # fmt: skip
+    ubg = np.concatenate([np.zeros(grid.n_lin), np.tile(ub_full, grid.n_full),
+                          np.tile(ub_left, N - 1)])  # fmt: skip
+    ipopt_opts: dict[str, Any] = {
+        "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+        "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+        # exact derivatives assembled from the compiled per-point blocks (module doc)
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g_expr, J_expr], ["x", "p"],
+                             ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H_expr)],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [f_expr, grad_expr], ["x", "p"],
+                              ["f", "grad_f_x"]),
+        **{k if k.startswith("ipopt.") else f"ipopt.{k}": v for k, v in options.ipopt.items()},
+    }  # fmt: skip
+    if warm_start is not None:
+        ipopt_opts.update({"ipopt.warm_start_init_point": "yes",
+                           "ipopt.warm_start_bound_push": 1e-9,
+                           "ipopt.warm_start_mult_bound_push": 1e-9,
+                           "ipopt.mu_init": 1e-6})  # fmt: skip
+    say(f"{problem.kind}: building the NLP (N = {N}, {nw} variables, {g_expr.shape[0]} "
+        "constraints)")  # fmt: skip
+    solver = ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
+    build_s = time.perf_counter() - t0
+    w = x
+    n_dyn = grid.n_lin
+    sc = problem.scale
+    n_full = grid.n_full
+    lbx = -np.inf * np.ones(w.shape[0])
+    ubx = np.inf * np.ones(w.shape[0])
+    lbx[0] = 1e-3  # positive duration
+    if warm_start is not None and warm_start.solution["x"].shape[0] == w.shape[0]:
+        x0 = warm_start.solution["x"].copy()
+        x0[0] = warm_start.t_e / T_guess  # the time variable is scaled by this solve's guess
+        extra = {"lam_g0": warm_start.solution["lam_g"], "lam_x0": warm_start.solution["lam_x"]}
+    else:
+        tau_nodes = np.linspace(0.0, 1.0, N + 1)
+        tau_mid = (np.arange(N) + 0.5) / N
+        if initial is not None:
+            Ti = initial.T
+            powers = Ti ** np.arange(5)[:, None, None]
+            sn = initial.derivatives(tau_nodes * Ti) * powers
+            sv = (initial.derivatives(tau_mid * Ti) * powers)[4]
+        else:
+            sn = problem.guess(tau_nodes)  # (5, N+1, d)
+            sv = problem.guess(tau_mid)[4]  # (N, d)
+        S0 = (sn[:4] / sc[:4, None, :]).transpose(0, 2, 1).reshape(4 * d, N + 1)
+        V0 = (sv / sc[4]).T
+        T0 = 1.0 if initial is None else initial.T / T_guess
+        x0 = np.concatenate([[T0], S0.reshape(-1, order="F"), V0.reshape(-1, order="F")])
+        extra = {}
+    say(f"{problem.kind}: solving with IPOPT")
+    t1 = time.perf_counter()
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **extra)
+    solve_s = time.perf_counter() - t1
+    stats = solver.stats()
+    status = str(stats["return_status"])
+    iters = int(stats["iter_count"])
+    xs = np.asarray(sol["x"]).ravel()
+    gval = np.asarray(sol["g"]).ravel()
+    if status != "Solve_Succeeded":
+        viol = np.maximum(gval - ubg, lbg - gval)
+        i = int(np.argmax(viol))
+        where = _describe_row(i, n_dyn, n_full, N, full.m)
+        raise PlanningError(
+            f"{problem.kind}: IPOPT did not converge: status {status} after {iters} iterations; "
+            f"most violated constraint {where} by {viol[i]:.3g} (normalised by its bound)"
+        )
+    t_e = float(T_guess * xs[0])
+    Sn = xs[1 : 1 + 4 * d * (N + 1)].reshape(4 * d, N + 1, order="F") * sc[:4].reshape(-1)[:, None]
+    Vn = xs[1 + 4 * d * (N + 1) :].reshape(d, N, order="F") * sc[4][:, None]
+    nodes = np.stack([Sn[j * d : (j + 1) * d].T / t_e**j for j in range(4)], axis=1)
+    spline = ChainSpline(t_e, nodes, Vn.T / t_e**4)
+    info = {
+        "ipopt_status": status, "iterations": iters, "build_s": build_s, "solve_s": solve_s,
+        "solution": {"x": xs, "lam_g": np.asarray(sol["lam_g"]).ravel(),
+                     "lam_x": np.asarray(sol["lam_x"]).ravel()},
+    }  # fmt: skip
+    return t_e, spline, info
+
+
+def _describe_row(i: int, n_lin: int, n_full: int, N: int, per_point: int) -> str:
+    """Human-readable name of constraint row ``i``."""
+    labels = [f"{n}[{a}]" for n in BOUND_NAMES for a in range(3)]
+    if i < n_lin:
+        return "dynamics or boundary condition"
+    i -= n_lin
+    if i < n_full * per_point:
+        pt, row = divmod(i, per_point)
+        where = (f"node {pt}" if pt < N else f"mid-point of interval {pt - N}"
+                 if pt < 2 * N else "final node")  # fmt: skip
+    else:
+        pt, row = divmod(i - n_full * per_point, per_point)
+        where = f"left side of node {pt + 1}"
+    return f"{labels[row] if row < len(labels) else 'dsigma >= 0'} at {where}"
+
+
+def dense_check(
+    model: ReducedModel,
+    z: FloatArray,
+    names: Sequence[str],
+) -> dict[str, float]:
+    """Worst excess over each bound on dense samples z (5, n, 3), in % of the bound (<= 0: ok)."""
+    f = model.flat_outputs(z)
+    values = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
+              "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
+    lim = model.params.limits
+    out = {}
+    for n in names:
+        ratio = np.max(np.abs(values[n]) / np.asarray(getattr(lim, n)))
+        out[n] = float(100.0 * (ratio - 1.0))
+    return out
+
+
+def poly_guess(d_scale: FloatArray) -> Callable[[FloatArray], FloatArray]:
+    """Normalised derivatives of the degree-9 rest-to-rest polynomial times d_scale (d,)."""
+    s = rest_to_rest_polynomial(9)
+    derivs = [s] + [s.deriv(k) for k in range(1, 5)]
+
+    def guess(tau: FloatArray) -> FloatArray:
+        return np.stack([np.outer(p(tau), d_scale) for p in derivs])
+
+    return guess
+
+
+def minimal_polynomial_duration(
+    model: ReducedModel,
+    z_of_T: Callable[[float], FloatArray],
+    names: Sequence[str],
+    *,
+    lo: float = 0.05,
+    hi: float = 30.0,
+) -> float:
+    """Shortest duration T for which a polynomial reference meets every bound (bisection)."""
+
+    def worst(T: float) -> float:
+        return max(dense_check(model, z_of_T(T), names).values())
+
+    if worst(hi) > 0:
+        raise InfeasibleProblemError(
+            f"even a {hi:g} s polynomial reference violates the bounds: "
+            + ", ".join(
+                f"{k} by {v:.1f} %"
+                for k, v in dense_check(model, z_of_T(hi), names).items()
+                if v > 0
+            )
+        )
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if worst(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+class SplineSource:
+    """A solved chain as a :class:`~flexsim.trajectory.FlatOutputSource`."""
+
+    def __init__(self, spline: ChainSpline, problem: TimeOptimalProblem,
+                 meta: dict[str, Any]) -> None:  # fmt: skip
+        self.spline, self.problem, self.meta = spline, problem, meta
+
+    @property
+    def duration(self) -> float:
+        return float(self.spline.T)
+
+    def flat_output(self, t: FloatArray) -> FloatArray:
+        return self.problem.z_numeric(self.spline.derivatives(t))
+
+    def describe(self) -> dict[str, Any]:
+        return self.meta
+
+
+def make_result(
+    problem: TimeOptimalProblem,
+    model: ReducedModel,
+    spline: ChainSpline,
+    info: dict[str, Any],
+    options: PlannerOptions,
+    names: Sequence[str],
+    dt: float | None,
+    *,
+    path: Any = None,
+) -> PlanResult:
+    """Sample the solution exactly, re-check every bound on the dense grid, build the result."""
+    meta: dict[str, Any] = {
+        "kind": problem.kind, "elastic_limits": options.elastic_limits, "N": options.N,
+        "t_e": spline.T, "ipopt_status": info["ipopt_status"],
+        "iterations": info["iterations"], "build_s": info["build_s"],
+        "solve_s": info["solve_s"], "regularization": options.regularization,
+        "limits": {n: np.asarray(getattr(model.params.limits, n)).tolist() for n in names},
+    }  # fmt: skip
+    traj = sample_trajectory(model, SplineSource(spline, problem, meta), dt=dt)
+    violations = dense_check(model, traj.z, names)
+    ends = spline.derivatives(np.array([0.0, spline.T]))
+    bc = float(max(np.max(np.abs(ends[0, 0] - problem.x_start[0])),
+                   np.max(np.abs(ends[0, 1] - problem.x_end[0])),
+                   np.max(np.abs(ends[1:4]))))  # fmt: skip
+    dev = 0.0
+    sigma = None
+    if path is not None:
+        sig = spline.derivatives(traj.t)[:, :, 0]
+        sigma = sig[:4].T
+        dev = float(np.max(np.linalg.norm(traj.tcp - path.points(sig[0]), axis=1)))
+    meta.update({"violations_pct": violations, "boundary_error": bc, "path_deviation_m": dev})
+    if sigma is not None:
+        traj = Trajectory(**{**traj.arrays(), "sigma": sigma}, meta=traj.meta)
+    return PlanResult(
+        kind=problem.kind, trajectory=traj, spline=spline, t_e=float(spline.T),
+        status=SolveStatus.SOLVED, ipopt_status=info["ipopt_status"],
+        iterations=info["iterations"], build_s=info["build_s"], solve_s=info["solve_s"],
+        violations_pct=violations, boundary_error=bc, path_deviation_m=dev,
+        solution=info["solution"], options=options, problem=problem,
+    )  # fmt: skip
+
+
+def solve_refined(
+    problem: TimeOptimalProblem,
+    model: ReducedModel,
+    options: PlannerOptions,
+    *,
+    T_guess: float,
+    warm_start: PlanResult | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[float, ChainSpline, dict[str, Any]]:
+    """:func:`solve` with mesh refinement (``options.coarse_N``); iterations and times summed."""
+    if warm_start is not None or options.coarse_N is None or options.coarse_N >= options.N:
+        return solve(problem, model, options, T_guess=T_guess, warm_start=warm_start,
+                     progress=progress)  # fmt: skip
+    stages = [options.N]
+    while stages[-1] // 2 >= options.coarse_N:
+        stages.append(stages[-1] // 2)
+    initial = None
+    total: dict[str, Any] = {"iterations": 0, "build_s": 0.0, "solve_s": 0.0, "stages": []}
+    for n in reversed(stages):
+        opt_n = dataclasses.replace(options, N=n)
+        t_e, spline, info = solve(problem, model, opt_n, T_guess=T_guess, initial=initial,
+                                  progress=progress)  # fmt: skip
+        total["iterations"] += info["iterations"]
+        total["build_s"] += info["build_s"]
+        total["solve_s"] += info["solve_s"]
+        total["stages"].append({"N": n, "t_e": t_e, "iterations": info["iterations"]})
+        initial = spline
+    info.update({k: total[k] for k in ("iterations", "build_s", "solve_s", "stages")})
+    return t_e, spline, info
+
+
+def chattering(model: ReducedModel, result: PlanResult, *, active: float = 0.99) -> dict[str, int]:
+    """Sign changes of the control's variation on the arcs where an elastic bound is active.
+
+    An interval is on an active arc when |Q_A| or |dQ_A| reaches ``active`` times its bound at
+    its start node. A chattering control alternates: its variation du_k = u_k+1 - u_k changes
+    sign at almost every step there; a smooth one changes sign a few times per arc.
+    """
+    spl = result.spline
+    z = SplineSource(spl, result.problem, {}).flat_output(spl.knots[:-1])
+    f = model.flat_outputs(z)
+    lim = model.params.limits
+    ratio = np.maximum(np.max(np.abs(f["Q_A"]) / lim.Q_A, axis=1),
+                       np.max(np.abs(f["dQ_A"]) / lim.dQ_A, axis=1))  # fmt: skip
+    on = ratio >= active
+    du = np.diff(spl.u, axis=0)
+    tiny = 1e-9 * max(float(np.max(np.abs(spl.u))), 1.0)
+    s = np.sign(np.where(np.abs(du) > tiny, du, 0.0))
+    flips = (s[1:] * s[:-1] < 0) & on[1:-1, None]
+    return {"active_intervals": int(on.sum()), "sign_changes": int(flips.sum()),
+            "components": int(spl.u.shape[1])}  # fmt: skip

@@ -1,0 +1,156 @@
+"""Time-optimal planners (eqs. 29, 31), the TOPP-RA baseline and the chain splines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexsim.params import RobotParams, with_overrides
+from flexsim.path import Path
+from flexsim.reduced import ReducedModel, build_reduced_model
+from planners.pctom import plan_pctom
+from planners.ptptom import plan_ptptom
+from planners.spline import ChainSpline
+from planners.timeopt import (
+    InfeasibleProblemError,
+    PlannerOptions,
+    PlanningError,
+    PlanResult,
+    chattering,
+)
+from planners.toppra_baseline import plan_toppra
+
+N_FAST = 50  # the fast suite's grid; the default N runs in the slow tests
+
+
+@pytest.fixture(scope="module")
+def ends(model: ReducedModel, params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    kin = model.kinematics
+    return kin.ik(params.path.start), kin.ik(params.path.end)
+
+
+@pytest.fixture(scope="module")
+def fast_plans(
+    model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray]
+) -> dict[str, PlanResult]:
+    out = {}
+    for elastic in (True, False):
+        opts = PlannerOptions(N=N_FAST, elastic_limits=elastic)
+        tag = "elastic" if elastic else "none"
+        out[f"pctom_{tag}"] = plan_pctom(model, line, opts)
+        out[f"ptptom_{tag}"] = plan_ptptom(model, *ends, opts)
+    return out
+
+
+def test_chain_spline_is_exact() -> None:
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(size=(4, 2))
+    spl = ChainSpline.from_controls(1.3, x0, rng.normal(size=(13, 2)))
+    h = 1e-6
+    t = np.linspace(0.01, 1.29, 50)
+    d = spl.derivatives(t)
+    for j in range(4):
+        fd = (spl.derivatives(t + h)[j] - spl.derivatives(t - h)[j]) / (2 * h)
+        np.testing.assert_allclose(d[j + 1], fd, atol=1e-5 * (1 + np.abs(d[j + 1]).max()))
+    # continuity of x..x''' at the knots, the control constant inside each interval
+    k = spl.knots[1:-1]
+    left, right = spl.derivatives(k - 1e-12), spl.derivatives(k + 1e-12)
+    np.testing.assert_allclose(left[:4], right[:4], atol=1e-9)
+    np.testing.assert_allclose(spl.derivatives([0.0])[:4, 0], x0, atol=1e-15)
+
+
+def _check_solution(res: PlanResult) -> None:
+    assert res.ipopt_status == "Solve_Succeeded"
+    assert max(res.violations_pct.values()) <= 1.0, res.violations_pct
+    assert res.boundary_error < 1e-8
+    tr = res.trajectory
+    np.testing.assert_allclose(np.diff(tr.t)[:-1], 4e-4, atol=1e-9)  # the last sample is t_e
+    assert 0 < np.diff(tr.t)[-1] <= 4e-4 + 1e-12
+    assert tr.t[-1] == pytest.approx(res.t_e, abs=1e-12)
+    for k in ("dq_A", "ddq_A", "d3q_A"):
+        np.testing.assert_allclose(getattr(tr, k)[[0, -1]], 0.0, atol=1e-8)
+
+
+@pytest.mark.parametrize("case", ["pctom_elastic", "pctom_none", "ptptom_elastic", "ptptom_none"])
+def test_solutions_meet_every_bound(fast_plans: dict[str, PlanResult], case: str) -> None:
+    res = fast_plans[case]
+    _check_solution(res)
+    if case.startswith("pctom"):
+        assert res.path_deviation_m < 1e-6
+        assert np.all(res.trajectory.sigma[:, 1] >= -1e-9)  # dsigma >= 0
+
+
+def test_elastic_bounds_cost_time_and_ptptom_is_faster(fast_plans: dict[str, PlanResult]) -> None:
+    t = {k: v.t_e for k, v in fast_plans.items()}
+    assert t["pctom_elastic"] > t["pctom_none"]
+    assert t["ptptom_elastic"] > t["ptptom_none"]
+    assert t["ptptom_elastic"] < t["pctom_elastic"]
+    # the elastic bounds are what is active with them: Q_A or dQ_A at their limit
+    v = fast_plans["pctom_elastic"].violations_pct
+    assert max(v["Q_A"], v["dQ_A"]) > -1.0
+    # and without them both are exceeded (the paper's figures 13 and 15)
+    tr = fast_plans["pctom_none"].trajectory
+    assert np.max(np.abs(tr.dQ_A)) > 1200.0
+
+
+def test_warm_start_converges_fast(model: ReducedModel, line: Path,
+                                   fast_plans: dict[str, PlanResult]) -> None:  # fmt: skip
+    ref = fast_plans["pctom_elastic"]
+    res = plan_pctom(model, line, ref.options, warm_start=ref)
+    assert res.t_e == pytest.approx(ref.t_e, rel=1e-4)  # singular arcs: a flat optimum
+    assert res.iterations < ref.iterations
+
+
+def test_toppra_baseline_is_faster_but_violates_higher_orders(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
+    tp = plan_toppra(model, line, elastic_limits=True)
+    assert tp.t_e < fast_plans["pctom_elastic"].t_e
+    assert tp.violations_pct["dq_M"] <= 0.5 and tp.violations_pct["Q_A"] <= 1.0
+    assert tp.violations_pct["d3q_A"] > 100.0 and tp.violations_pct["dQ_A"] > 100.0
+
+
+def test_bound_below_gravity_is_infeasible(params: RobotParams, line: Path) -> None:
+    p = with_overrides(params, {"limits.Q_A": [185.0, 50.0, 185.0]})
+    with pytest.raises(InfeasibleProblemError, match=r"\|Q_A\[1\]\| <= 50 .* sigma = 0\.\d+"):
+        plan_pctom(build_reduced_model(p), line, PlannerOptions(N=N_FAST))
+
+
+def test_equal_end_points(model: ReducedModel, ends: tuple[np.ndarray, np.ndarray]) -> None:
+    with pytest.raises(ValueError, match="end points are equal"):
+        plan_ptptom(model, ends[0], ends[0])
+
+
+def test_not_converging_names_status_and_constraint(model: ReducedModel, line: Path) -> None:
+    with pytest.raises(PlanningError, match=r"Maximum_Iterations_Exceeded after 3 iterations; "
+                                            r"most violated constraint .+ by "):  # fmt: skip
+        plan_pctom(model, line, PlannerOptions(N=N_FAST, max_iter=3))
+
+
+def test_bad_options() -> None:
+    with pytest.raises(ValueError, match="N must be an integer >= 4"):
+        PlannerOptions(N=2)
+    with pytest.raises(ValueError, match="regularization must be >= 0"):
+        PlannerOptions(regularization=-1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["pctom", "ptptom"])
+@pytest.mark.parametrize("elastic", [True, False])
+def test_default_grid(model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray],
+                      kind: str, elastic: bool) -> None:  # fmt: skip
+    opts = PlannerOptions(elastic_limits=elastic)
+    res = plan_pctom(model, line, opts) if kind == "pctom" else plan_ptptom(model, *ends, opts)
+    _check_solution(res)
+
+
+def test_regularization_costs_little_time_and_bounds_chattering(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
+    ref = fast_plans["pctom_elastic"]  # default regularization
+    bare = plan_pctom(model, line, PlannerOptions(N=N_FAST, regularization=0.0))
+    assert abs(ref.t_e - bare.t_e) / bare.t_e < 1e-3  # the issue's bound: < 0.1 % of t_e
+    ch = chattering(model, ref)
+    assert ch["active_intervals"] > N_FAST // 2  # the elastic bounds shape most of the motion
+    # a chattering control flips the sign of its variation at nearly every interval
+    assert ch["sign_changes"] < 0.5 * ch["active_intervals"] * ch["components"]
