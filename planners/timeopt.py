@@ -162,6 +162,8 @@ class TimeOptimalProblem:
         guess: (T, sigma-like reference) builder for the initial guess: tau (n,) -> (5, n, d)
             normalised derivatives.
         extra: optional symbolic extra constraints of a point (rows, lb, ub), e.g. dsigma >= 0.
+        jerk_is_state: the jerk q_A^(3) is a state of the chain (PTPTOM), so it is linear within
+            each interval and its node bounds imply the mid-point ones.
     """
 
     kind: str
@@ -173,6 +175,7 @@ class TimeOptimalProblem:
     scale: FloatArray
     guess: Callable[[FloatArray], FloatArray]
     extra: Callable[[list[Any]], tuple[Any, FloatArray, FloatArray]] | None = None
+    jerk_is_state: bool = False  # the jerk is a chain state (PTPTOM): see _bounds
 
 
 def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
@@ -239,13 +242,13 @@ def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointT
 
 
 def _bounds(
-    point: _PointType, names: Sequence[str], qm_only: bool
+    point: _PointType, names: Sequence[str], qm_only: bool, skip: Sequence[str] = ()
 ) -> tuple[FloatArray, FloatArray]:
     """Row bounds of a point: the bounds in ``names`` (only Q_M,motor on a node's left side,
-    where only the control differs), +-inf for the others."""
+    where only the control differs), +-inf for the others and for those in ``skip``."""
     lb, ub = point.lb.copy(), point.ub.copy()
     for k, n in enumerate(BOUND_NAMES):
-        if n not in names or (qm_only and n != "Q_M_motor"):
+        if n not in names or n in skip or (qm_only and n != "Q_M_motor"):
             lb[3 * k : 3 * k + 3] = -np.inf
             ub[3 * k : 3 * k + 3] = np.inf
     if qm_only:
@@ -398,6 +401,11 @@ def solve(
     full = left = _point_type_for(problem, model)
     lb_full, ub_full = _bounds(full, names, qm_only=False)
     lb_left, ub_left = _bounds(full, names, qm_only=True)
+    # A jerk that is a chain state is linear within an interval: a mid-point bound on it would
+    # be implied by the node bounds, and on a jerk-limited arc (u = 0) node, mid-point and
+    # next node would be active together with dependent gradients (no LICQ for IPOPT).
+    skip_mid = ("d3q_A",) if problem.jerk_is_state else ()
+    lb_mid, ub_mid = _bounds(full, names, qm_only=False, skip=skip_mid)
     grid = _Grid(d, N, problem.scale, T_guess)
     nw = grid.nw
     x = ca.MX.sym("x", nw)
@@ -438,10 +446,11 @@ def solve(
     e0[0] = 1.0
     f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
     grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
-    lbg = np.concatenate([np.zeros(grid.n_lin), np.tile(lb_full, grid.n_full),
-                          np.tile(lb_left, N - 1)])  # fmt: skip
-    ubg = np.concatenate([np.zeros(grid.n_lin), np.tile(ub_full, grid.n_full),
-                          np.tile(ub_left, N - 1)])  # fmt: skip
+    # full points: N right sides of nodes, N mid-points, the final node; then the left sides
+    lbg = np.concatenate([np.zeros(grid.n_lin), np.tile(lb_full, N), np.tile(lb_mid, N),
+                          lb_full, np.tile(lb_left, N - 1)])  # fmt: skip
+    ubg = np.concatenate([np.zeros(grid.n_lin), np.tile(ub_full, N), np.tile(ub_mid, N),
+                          ub_full, np.tile(ub_left, N - 1)])  # fmt: skip
     ipopt_opts: dict[str, Any] = {
         "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
