@@ -34,7 +34,6 @@ spring torques of the MJCF equilibrium against -Q_G,A(q_A) of the reduced model.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +42,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from flexsim.atomic import atomic_write_text
 from flexsim.mjcf import MjcfOptions, Robot, build_robot
 from flexsim.params import RobotParams, models_dir
 from flexsim.reduced import ReducedModel, build_reduced_model
@@ -316,13 +316,4 @@ def write_reduced_toml(result: Identification, path: str | os.PathLike[str] | No
         + '], unit = "N*m/rad", source = "identified: flexsim identify (K12, K13, K23)" }',
         "",
     ]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".reduced.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write("\n".join(lines) + "\n")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return atomic_write_text(out, "\n".join(lines) + "\n")

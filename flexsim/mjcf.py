@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,6 +35,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.atomic import atomic_write_text
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, Tube, models_dir, with_overrides
 
@@ -462,13 +462,4 @@ def write_model_xml(params: RobotParams, path: str | os.PathLike[str] | None = N
                     options: MjcfOptions | None = None) -> Path:  # fmt: skip
     """Write the MJCF atomically (temp file, then rename)."""
     out = Path(path) if path is not None else default_xml_path()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(model_xml(params, options))
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return atomic_write_text(out, model_xml(params, options))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -20,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.atomic import atomic_write
 from flexsim.reduced import ReducedModel
 
 __all__ = [
@@ -160,16 +160,7 @@ def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Pat
     p = Path(path)
     if p.suffix != ".npz":
         raise ValueError(f"output file must end in .npz, got {p}")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return atomic_write(p, lambda f: np.savez(f, **arrays))
 
 
 def sample_trajectory(

@@ -91,3 +91,19 @@ def test_unreachable_path_names_sigma(line: Path) -> None:
         Path.line([1.4, 0.0, 0.0], [2.5, 0.0, 0.0], line.kinematics)
     with pytest.raises(ValueError, match="end points are equal"):
         Path.line([1.4, 0.0, 0.0], [1.4, 0.0, 0.0], line.kinematics)
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path: FsPath) -> None:
+    from flexsim.atomic import atomic_write
+
+    target = tmp_path / "out.npz"
+    target.write_bytes(b"old")
+
+    def boom(f: object) -> None:
+        f.write(b"half")  # type: ignore[attr-defined]
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(target, boom)
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.npz"]
