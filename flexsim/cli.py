@@ -124,7 +124,8 @@ def _mjcf_options(args: argparse.Namespace) -> object:
     from flexsim.mjcf import MjcfOptions
 
     return MjcfOptions(segments=args.segments, torsion=not args.no_torsion,
-                       timestep=args.timestep, integrator=args.integrator)  # fmt: skip
+                       timestep=args.timestep, integrator=args.integrator,
+                       payload=args.payload)  # fmt: skip
 
 
 def _cmd_model_build(args: argparse.Namespace) -> int:
@@ -207,6 +208,12 @@ def _add_mjcf_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--segments", type=int, default=8, help="segments per link (default 8)")
     p.add_argument("--no-torsion", action="store_true", help="no torsion hinges in the beams")
     p.add_argument("--timestep", type=float, default=2e-4, help="physics step [s] (2e-4)")
+    p.add_argument(
+        "--payload",
+        type=float,
+        default=None,
+        help="payload mass at the TCP [kg] (default: the parameter file's)",
+    )
     p.add_argument("--integrator", default="implicitfast",
                    help="implicitfast (default), euler, implicit, rk4")  # fmt: skip
 

@@ -91,6 +91,8 @@ class MjcfOptions:
         timestep: physics time step [s].
         integrator: "implicitfast" (default), "euler", "implicit" or "rk4" (RK4 diverges with
             these stiff beams; kept for experiments).
+        payload: payload mass at the TCP [kg] (shorthand for the override
+            ``payload.mass``; None keeps the parameter file's value).
         overrides: dotted parameter keys -> values (see :data:`flexsim.params.SCHEMA`).
     """
 
@@ -98,6 +100,7 @@ class MjcfOptions:
     torsion: bool = True
     timestep: float = 2e-4
     integrator: str = "implicitfast"
+    payload: float | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -109,6 +112,14 @@ class MjcfOptions:
             raise ValueError(
                 f"integrator must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}"
             )
+
+    @property
+    def all_overrides(self) -> dict[str, Any]:
+        """``overrides`` with the ``payload`` shorthand applied."""
+        out = dict(self.overrides)
+        if self.payload is not None:
+            out["payload.mass"] = self.payload
+        return out
 
 
 @dataclass(frozen=True)
@@ -228,7 +239,8 @@ def _gear_joint(params: RobotParams, i: int, axis: tuple[float, ...]) -> dict[st
 
 def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec, list[BeamInfo]]:
     """The robot as an MjSpec (not compiled) and the two beams' joint names."""
-    p = with_overrides(params, options.overrides) if options.overrides else params
+    ov = options.all_overrides
+    p = with_overrides(params, ov) if ov else params
     spec = mujoco.MjSpec()
     spec.modelname = p.name
     spec.option.timestep = options.timestep
@@ -405,7 +417,8 @@ def build_robot(params: RobotParams, options: MjcfOptions | None = None) -> Robo
     """Compile the MJCF robot for ``params`` (see :class:`MjcfOptions`)."""
     options = options or MjcfOptions()
     spec, beams = build_spec(params, options)
-    p = with_overrides(params, options.overrides) if options.overrides else params
+    ov = options.all_overrides
+    p = with_overrides(params, ov) if ov else params
     model = spec.compile()
     return Robot(model, spec, p, options, (beams[0], beams[1]))
 

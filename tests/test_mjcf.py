@@ -85,6 +85,11 @@ def test_total_mass_and_centre_of_mass(robot: Robot, params: RobotParams) -> Non
 def test_payload_adds_mass_at_the_tcp(params: RobotParams) -> None:
     r = build_robot(params, MjcfOptions(overrides={"payload.mass": 3.0}))
     assert r.moving_mass == pytest.approx(params.total_moving_mass + 3.0, rel=1e-12)
+    r = build_robot(params, MjcfOptions(payload=2.5))
+    assert r.moving_mass == pytest.approx(params.total_moving_mass + 2.5, rel=1e-12)
+    assert r.params.payload_mass == 2.5
+    with pytest.raises(ParameterError, match=r"payload\.mass.*exceeds"):
+        build_robot(params, MjcfOptions(payload=9.0))
 
 
 def test_actuators_apply_gear_ratio_and_limit(robot: Robot, params: RobotParams) -> None:
