@@ -154,3 +154,12 @@ def test_regularization_costs_little_time_and_bounds_chattering(
     assert ch["active_intervals"] > N_FAST // 2  # the elastic bounds shape most of the motion
     # a chattering control flips the sign of its variation at nearly every interval
     assert ch["sign_changes"] < 0.5 * ch["active_intervals"] * ch["components"]
+
+
+def test_mesh_refinement_reaches_the_same_optimum(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
+    ref = fast_plans["pctom_elastic"]
+    res = plan_pctom(model, line, PlannerOptions(N=N_FAST, coarse_N=25))
+    assert res.t_e == pytest.approx(ref.t_e, rel=1e-4)
+    _check_solution(res)
