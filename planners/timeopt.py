@@ -14,13 +14,17 @@ normalised derivatives s_j = x^(j) t_e^j and control v = x'''' t_e^4:
 
 Path constraints (each normalised by its bound, so in [-1, 1]) are enforced at every node, at
 every interval mid-point, and Q_M (the only one that depends on the control, which jumps at
-the nodes) on both sides of each node. One SX function per point type is built once and mapped
-over the grid; IPOPT gets exact first and second derivatives from CasADi.
+the nodes) on both sides of each node. One SX function of a grid point (all bounds), its exact
+Jacobian and the Hessian of lambda^T g are code-generated and compiled once per problem kind and
+model (:mod:`flexsim.codegen`, cached on disk); the NLP's sparse Jacobian and Lagrangian Hessian
+are assembled from these per-point blocks (``P^T blockdiag(H_k) P`` with the constant map P from
+the decision vector to the point inputs) and handed to IPOPT through nlpsol's ``jac_g``,
+``hess_lag`` and ``grad_f`` options.
 
 Regularisation: where a Q_A or dQ_A bound is active the problem has singular arcs and the
-piecewise-constant control chatters. The objective adds ``rho * sum_k |dv_k / v_scale|^2``
-(variation of the scaled control between intervals, divided by N), which removes the
-chattering at a cost in t_e far below the solver tolerance at the default rho.
+piecewise-constant control can chatter. The objective adds ``rho / N * sum_k |dv_k|^2``
+(variation of the scaled control between intervals); at the default rho = 1e-6 it changes t_e by
+less than 0.02 % (measured at N = 100); :func:`chattering` counts the remaining sign changes.
 """
 
 from __future__ import annotations
@@ -473,7 +477,7 @@ def solve(
         "constraints)")  # fmt: skip
     solver = ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
     build_s = time.perf_counter() - t0
-    w = x
+    w = x  # the decision vector
     n_dyn = grid.n_lin
     sc = problem.scale
     n_full = grid.n_full
