@@ -274,7 +274,7 @@ def _parser() -> argparse.ArgumentParser:
         tp = psub.add_parser(kind, help=doc)
         tp.add_argument("--no-elastic-limits", action="store_true",
                         help="without the |Q_A|, |dQ_A| bounds (the additional ones)")  # fmt: skip
-        tp.add_argument("--grid", type=int, default=100, help="control intervals N (default 100)")
+        tp.add_argument("--grid", type=int, default=200, help="control intervals N (default 200)")
         tp.add_argument(
             "--out", type=Path, required=True, help="output .npz (samples every 0.4 ms)"
         )
@@ -282,7 +282,7 @@ def _parser() -> argparse.ArgumentParser:
                         help='print {"t_e", "status", "iterations", "build_s", ...}')  # fmt: skip
         tp.set_defaults(func=_cmd_plan_timeopt)
     tab = psub.add_parser("table", help="the four cases against the paper's 0.797 / 0.648 s")
-    tab.add_argument("--grid", type=int, default=100, help="control intervals N (default 100)")
+    tab.add_argument("--grid", type=int, default=200, help="control intervals N (default 200)")
     tab.add_argument("--json", action="store_true", help="print JSON")
     tab.set_defaults(func=_cmd_plan_table)
     return p

@@ -104,7 +104,7 @@ class PlannerOptions:
         ipopt: further IPOPT options (override the defaults).
     """
 
-    N: int = 100
+    N: int = 200
     elastic_limits: bool = True
     regularization: float = 1e-6
     tol: float = 1e-8
@@ -458,7 +458,13 @@ def solve(
     ipopt_opts: dict[str, Any] = {
         "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-        "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+        "ipopt.linear_solver": "mumps",
+        # The initial guess is feasible and many bounds become active together; with the
+        # default adaptive barrier IPOPT stalled at N >= 200 (PTPTOM) and N = 400 (PCTOM).
+        # A monotone barrier from a small mu, with the guess kept close to its bounds,
+        # converged at N = 200 for all four cases (measured in session 1).
+        "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4,
+        "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8,
         # exact derivatives assembled from the compiled per-point blocks (module doc)
         "jac_g": ca.Function("nlp_jac_g", [x, p], [g_expr, J_expr], ["x", "p"],
                              ["g", "jac_g_x"]),
