@@ -54,6 +54,62 @@ def _cmd_plan_poly(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from controllers.laws import make_controller
+    from flexsim.mjcf import MjcfOptions, build_robot
+    from flexsim.params import load_params
+    from flexsim.reduced import build_reduced_model
+    from flexsim.rerun_log import write_rrd
+    from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions, simulate
+    from flexsim.trajectory import Trajectory
+
+    traj = Trajectory.load(args.trajectory)
+    params = load_params(args.params)
+    model = build_reduced_model(params)
+    law = make_controller(args.controller, model)
+    robot = None
+    if args.plant == "mjcf":
+        robot = build_robot(params, MjcfOptions(timestep=args.timestep, payload=args.payload))
+        plant: MjcfPlant | ReducedPlant = MjcfPlant(robot)
+    else:
+        plant = ReducedPlant(model)
+    opts = SimOptions(settle=args.settle, hold=args.hold, sensor_delay=args.delay,
+                      noise=SensorNoise(acc=args.noise_acc, seed=args.seed))  # fmt: skip
+    run = simulate(plant, law, traj, opts,
+                   progress=lambda m: print(m, file=sys.stderr, flush=True))  # fmt: skip
+    out = run.save(args.out)
+    rrd = None
+    if args.rrd or args.spawn:
+        rrd = write_rrd(args.rrd or Path(args.out).with_suffix(".rrd"), {args.plant: (run, robot)},
+                        kinematics=model.kinematics, spawn=args.spawn)  # fmt: skip
+    e = run["a2"] - run["a2_des"]
+    motion, hold = run.phase("motion"), run.phase("hold")
+    summary = {
+        "controller": args.controller,
+        "plant": args.plant,
+        "rms_tcp_acc_error_m_s2": float((e[motion] ** 2).sum(1).mean() ** 0.5),
+        "residual_vibration_m_s2": float((e[hold] ** 2).sum(1).mean() ** 0.5)
+        if hold.any()
+        else None,
+        "max_abs_u_motor_Nm": abs(run["u_motor"]).max(axis=0).tolist(),
+        "realtime_factor": run.meta["realtime_factor"],
+        "out": str(out),
+        "rrd": str(rrd) if rrd else None,
+    }
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from experiments.common import Context
+    from experiments.registry import run_experiment
+
+    ctx = Context(args.out, args.params, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    summary = run_experiment(args.name, ctx)
+    print(json.dumps({k: v for k, v in summary.items() if k != "gains"}, indent=1, default=str))
+    return 0
+
+
 PAPER_TIMES = {"pctom": 0.797, "ptptom": 0.648}  # s, paper section "Results", with elastic bounds
 
 
@@ -123,9 +179,14 @@ def _cmd_plan_table(args: argparse.Namespace) -> int:
 def _mjcf_options(args: argparse.Namespace) -> object:
     from flexsim.mjcf import MjcfOptions
 
-    return MjcfOptions(segments=args.segments, torsion=not args.no_torsion,
-                       timestep=args.timestep, integrator=args.integrator,
-                       payload=args.payload)  # fmt: skip
+    return MjcfOptions(
+        segments=args.segments,
+        torsion=not args.no_torsion,
+        torsion_link2=args.torsion_link2,
+        timestep=args.timestep,
+        integrator=args.integrator,
+        payload=args.payload,
+    )
 
 
 def _cmd_model_build(args: argparse.Namespace) -> int:
@@ -207,6 +268,11 @@ def _cmd_view(args: argparse.Namespace) -> int:
 def _add_mjcf_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--segments", type=int, default=8, help="segments per link (default 8)")
     p.add_argument("--no-torsion", action="store_true", help="no torsion hinges in the beams")
+    p.add_argument(
+        "--torsion-link2",
+        action="store_true",
+        help="torsion hinges in beam 2 too (off: no effect below 95 Hz, slower)",
+    )
     p.add_argument("--timestep", type=float, default=2e-4, help="physics step [s] (2e-4)")
     p.add_argument(
         "--payload",
@@ -285,6 +351,52 @@ def _parser() -> argparse.ArgumentParser:
     tab.add_argument("--grid", type=int, default=200, help="control intervals N (default 200)")
     tab.add_argument("--json", action="store_true", help="print JSON")
     tab.set_defaults(func=_cmd_plan_table)
+
+    from controllers.laws import CONTROLLERS
+    from experiments.registry import EXPERIMENTS
+
+    sim = sub.add_parser("simulate", help="run a trajectory in closed loop (PD or AC)")
+    sim.add_argument("trajectory", type=Path, help="trajectory .npz (flexsim plan ...)")
+    sim.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        required=True,
+        help="pd: motor PD; ac: flatness feed-forward + eq. (17) feedback",
+    )
+    sim.add_argument("--out", type=Path, required=True, help="run log .npz")
+    sim.add_argument(
+        "--plant",
+        choices=("mjcf", "reduced"),
+        default="mjcf",
+        help="the MJCF robot (default) or the reduced model",
+    )
+    sim.add_argument("--rrd", type=Path, default=None, help="also write a rerun recording")
+    sim.add_argument("--spawn", action="store_true", help="stream to a live rerun viewer")
+    sim.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        help="sensor delay [s] (default one 400 us cycle; the paper's 1.6e-3)",
+    )
+    sim.add_argument(
+        "--noise-acc", type=float, default=0.0, help="accelerometer noise std [m/s^2] (default 0)"
+    )
+    sim.add_argument("--seed", type=int, default=0, help="noise seed")
+    sim.add_argument("--settle", type=float, default=0.3, help="settle phase before [s]")
+    sim.add_argument("--hold", type=float, default=1.0, help="hold phase after [s]")
+    sim.add_argument(
+        "--timestep",
+        type=float,
+        default=4e-4,
+        help="MJCF physics step [s] (default 4e-4: one per control cycle)",
+    )
+    sim.add_argument("--payload", type=float, default=None, help="payload at the TCP [kg]")
+    sim.set_defaults(func=_cmd_simulate)
+
+    exp = sub.add_parser("experiment", help="run one paper experiment (figure, .rrd, summary)")
+    exp.add_argument("name", help=f"one of: {', '.join(EXPERIMENTS)}")
+    exp.add_argument("--out", type=Path, default=Path("results"), help="output root (results)")
+    exp.set_defaults(func=_cmd_experiment)
     return p
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["MappedEvaluator", "cache_dir", "compile_function", "compile_functions"]
+__all__ = ["BoundFunction", "MappedEvaluator", "cache_dir", "compile_function", "compile_functions"]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
@@ -141,3 +141,46 @@ class MappedEvaluator:
             buf.set_res(j, memoryview(o))  # type: ignore[call-arg, arg-type]
         trigger()
         return outs
+
+
+class BoundFunction:
+    """One evaluation of ``f`` per call, through CasADi buffers bound to fixed numpy arrays.
+
+    ``inputs[i]`` and ``outputs[j]`` are preallocated 1-D arrays (column vectors, length
+    ``f.size1_in(i)`` / ``f.size1_out(j)``): write the inputs in place, call, read the outputs.
+    A call costs about 0.3 us (measured), so it fits a 400 us control cycle many times over; a
+    plain ``f(...)`` call with DM conversions costs 10-20 us.
+    """
+
+    def __init__(self, f: ca.Function) -> None:
+        for i in range(f.n_in()):
+            if f.size2_in(i) != 1:
+                raise ValueError(f"{f.name()}: input {i} must be a column vector")
+        for j in range(f.n_out()):
+            if f.size2_out(j) != 1:
+                raise ValueError(f"{f.name()}: output {j} must be a column vector")
+        self.f = f
+        self.inputs = [np.zeros(f.size1_in(i)) for i in range(f.n_in())]
+        self.outputs = [np.zeros(f.size1_out(j)) for j in range(f.n_out())]
+        self._buf, self._trigger = f.buffer()
+        for i, a in enumerate(self.inputs):
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        for j, o in enumerate(self.outputs):
+            self._buf.set_res(j, memoryview(o))  # type: ignore[call-arg, arg-type]
+
+    def bind_output(self, j: int, array: np.ndarray) -> None:
+        """Write output j straight into ``array`` (contiguous float64 of the right length), e.g.
+        MuJoCo's ``data.ctrl``; ``outputs[j]`` then refers to it."""
+        if (
+            array.dtype != np.float64
+            or array.shape != (self.f.size1_out(j),)
+            or not (array.flags["C_CONTIGUOUS"])
+        ):
+            raise ValueError(f"{self.f.name()}: output {j} needs a contiguous float64 array "
+                             f"of shape ({self.f.size1_out(j)},), got {array.dtype} "
+                             f"{array.shape}")  # fmt: skip
+        self.outputs[j] = array
+        self._buf.set_res(j, memoryview(array))  # type: ignore[call-arg, arg-type]
+
+    def __call__(self) -> None:
+        self._trigger()

@@ -87,7 +87,12 @@ class MjcfOptions:
 
     Attributes:
         segments: segments per link N (>= 1); the beam has N hinges and N + 1 pieces.
-        torsion: add a torsion hinge at every beam node.
+        torsion: add a torsion hinge at every node of beam 1 (it carries link 2's out-of-plane
+            moments as torque about its axis).
+        torsion_link2: torsion hinges in beam 2 too. Off by default: nothing but the tip's own
+            roll inertia twists beam 2; without them the first four eigenfrequencies of the arm
+            agree to 1 mHz and every mode below 95 Hz is kept (measured at mid-path), and a
+            physics step costs about a quarter less (46 instead of 54 dofs).
         timestep: physics time step [s].
         integrator: "implicitfast" (default), "euler", "implicit" or "rk4" (RK4 diverges with
             these stiff beams; kept for experiments).
@@ -98,6 +103,7 @@ class MjcfOptions:
 
     segments: int = 8
     torsion: bool = True
+    torsion_link2: bool = False
     timestep: float = 2e-4
     integrator: str = "implicitfast"
     payload: float | None = None
@@ -290,7 +296,7 @@ def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec
     r3 = _add_rotor(elbow, 3, AXIS_Y, float(J[2]))
     last2, end2, beam2 = add_beam(
         r3, name="b2", length=float(p.link_lengths[1]), tube=p.tube, segments=options.segments,
-        torsion=options.torsion, root_joint=_gear_joint(p, 3, AXIS_Y),
+        torsion=options.torsion and options.torsion_link2, root_joint=_gear_joint(p, 3, AXIS_Y),
     )  # fmt: skip
     tip = last2.add_body(name="tip", pos=[end2, 0.0, 0.0])
     _rigid(tip, b.tip.mass, b.tip.com, b.tip.inertia)
@@ -316,13 +322,13 @@ def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec
     site = mujoco.mjtObj.mjOBJ_SITE
     joint = mujoco.mjtObj.mjOBJ_JOINT
     for name, kind, obj, objtype in (
-        ("a1", S.mjSENS_ACCELEROMETER, "imu_elbow", site),
-        ("gyro1", S.mjSENS_GYRO, "imu_elbow", site),
-        ("a2", S.mjSENS_ACCELEROMETER, "imu_tcp", site),
-        ("gyro2", S.mjSENS_GYRO, "imu_tcp", site),
         *((f"q_M{i}", S.mjSENS_JOINTPOS, f"motor{i}", joint) for i in (1, 2, 3)),
         *((f"dq_M{i}", S.mjSENS_JOINTVEL, f"motor{i}", joint) for i in (1, 2, 3)),
-    ):
+        ("a1", S.mjSENS_ACCELEROMETER, "imu_elbow", site),
+        ("a2", S.mjSENS_ACCELEROMETER, "imu_tcp", site),
+        ("gyro1", S.mjSENS_GYRO, "imu_elbow", site),
+        ("gyro2", S.mjSENS_GYRO, "imu_tcp", site),
+    ):  # this order is flexsim.sim.SAMPLE_LAYOUT: sensordata is the sample as it is
         spec.add_sensor(name=name, type=kind, objname=obj, objtype=objtype)
     return spec, [beam1, beam2]
 

@@ -92,6 +92,51 @@ class Trajectory:
         """Flat output and its derivatives, (5, n, 3)."""
         return np.stack([self.q_A, self.dq_A, self.ddq_A, self.d3q_A, self.d4q_A])
 
+    def flat_output_at(self, t: ArrayLike, *, rest_tol: float = 1e-6) -> FloatArray:
+        """z = q_A,d and its derivatives 1..4 at times t (n,), shape (5, n, 3).
+
+        Samples are used as they are where t hits the sample times (the usual case: both on the
+        400 us cycle); between samples each interval is the degree-9 Hermite polynomial through
+        the five derivatives at both ends (``scipy.interpolate.BPoly.from_derivatives``), exact
+        where the trajectory is a polynomial of degree <= 9 there and O(h^10) elsewhere. Before
+        the start and after the end the trajectory holds its end points at rest.
+
+        Raises:
+            ValueError: if the trajectory does not start and end at rest (|dq_A|, |ddq_A| >
+                ``rest_tol``), since holding its ends would then jump.
+        """
+        for name, arr in (("dq_A", self.dq_A), ("ddq_A", self.ddq_A)):
+            for where, row in (("start", arr[0]), ("end", arr[-1])):
+                if np.max(np.abs(row)) > rest_tol:
+                    raise ValueError(f"trajectory must be at rest at its {where}: {name} = "
+                                     f"{row.tolist()} (tolerance {rest_tol:g})")  # fmt: skip
+        tq = np.asarray(t, dtype=float)
+        zs = self.z
+        out = np.empty((5, len(tq), 3))
+        before, after = tq <= self.t[0], tq >= self.t[-1]
+        inside = ~(before | after)
+        out[:, before] = 0.0
+        out[0, before] = zs[0, 0]
+        out[:, after] = 0.0
+        out[0, after] = zs[0, -1]
+        ti = tq[inside]
+        idx = np.clip(np.searchsorted(self.t, ti), 0, len(self.t) - 1)
+        near = np.where(np.abs(self.t[idx] - ti) < 1e-9, idx, -1)
+        prev = np.clip(idx - 1, 0, len(self.t) - 1)
+        near = np.where((near < 0) & (np.abs(self.t[prev] - ti) < 1e-9), prev, near)
+        hit = near >= 0
+        sub = np.empty((5, len(ti), 3))
+        sub[:, hit] = zs[:, near[hit]]
+        if not np.all(hit):
+            from scipy.interpolate import BPoly
+
+            for c in range(3):
+                bp = BPoly.from_derivatives(self.t, zs[:, :, c].T)
+                for k in range(5):
+                    sub[k, ~hit, c] = bp(ti[~hit], nu=k) if k else bp(ti[~hit])
+        out[:, inside] = sub
+        return out
+
     def arrays(self) -> dict[str, FloatArray]:
         out = {k: getattr(self, k) for k in ("t", *REQUIRED_FIELDS)}
         for k in OPTIONAL_FIELDS:

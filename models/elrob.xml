@@ -92,49 +92,41 @@
                                       <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                       <joint name="b2_bend_y0" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                       <joint name="b2_bend_z0" stiffness="38845.9" damping="19.423"/>
-                                      <joint name="b2_twist0" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                       <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                       <body name="b2_p2" pos="0.125 0 0">
                                         <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                         <joint name="b2_bend_y1" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                         <joint name="b2_bend_z1" stiffness="38845.9" damping="19.423"/>
-                                        <joint name="b2_twist1" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                         <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                         <body name="b2_p3" pos="0.125 0 0">
                                           <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                           <joint name="b2_bend_y2" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                           <joint name="b2_bend_z2" stiffness="38845.9" damping="19.423"/>
-                                          <joint name="b2_twist2" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                           <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                           <body name="b2_p4" pos="0.125 0 0">
                                             <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                             <joint name="b2_bend_y3" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                             <joint name="b2_bend_z3" stiffness="38845.9" damping="19.423"/>
-                                            <joint name="b2_twist3" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                             <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                             <body name="b2_p5" pos="0.125 0 0">
                                               <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                               <joint name="b2_bend_y4" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                               <joint name="b2_bend_z4" stiffness="38845.9" damping="19.423"/>
-                                              <joint name="b2_twist4" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                               <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                               <body name="b2_p6" pos="0.125 0 0">
                                                 <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                                 <joint name="b2_bend_y5" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                                 <joint name="b2_bend_z5" stiffness="38845.9" damping="19.423"/>
-                                                <joint name="b2_twist5" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                                 <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                                 <body name="b2_p7" pos="0.125 0 0">
                                                   <inertial pos="0.0625 0 0" mass="0.167794" diaginertia="4.5556e-05 0.000241259 0.000241259"/>
                                                   <joint name="b2_bend_y6" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                                   <joint name="b2_bend_z6" stiffness="38845.9" damping="19.423"/>
-                                                  <joint name="b2_twist6" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                                   <geom size="0.0625 0.015 0.015" pos="0.0625 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                                   <body name="b2_p8" pos="0.125 0 0">
                                                     <inertial pos="0.03125 0 0" mass="0.0838969" diaginertia="2.2778e-05 3.86992e-05 3.86992e-05"/>
                                                     <joint name="b2_bend_y7" stiffness="38845.9" damping="19.423" axis="0 -1 0"/>
                                                     <joint name="b2_bend_z7" stiffness="38845.9" damping="19.423"/>
-                                                    <joint name="b2_twist7" stiffness="22500.9" damping="11.2505" axis="1 0 0"/>
                                                     <geom size="0.03125 0.015 0.015" pos="0.03125 0 0" type="box" contype="0" conaffinity="0" group="1" rgba="0.75 0.75 0.78 1" mass="0"/>
                                                     <body name="tip" pos="0.0625 0 0">
                                                       <inertial pos="0 0 0" mass="2" diaginertia="0.004 0.004 0.004"/>
@@ -175,15 +167,15 @@
   </actuator>
 
   <sensor>
-    <accelerometer site="imu_elbow" name="a1"/>
-    <gyro site="imu_elbow" name="gyro1"/>
-    <accelerometer site="imu_tcp" name="a2"/>
-    <gyro site="imu_tcp" name="gyro2"/>
     <jointpos joint="motor1" name="q_M1"/>
     <jointpos joint="motor2" name="q_M2"/>
     <jointpos joint="motor3" name="q_M3"/>
     <jointvel joint="motor1" name="dq_M1"/>
     <jointvel joint="motor2" name="dq_M2"/>
     <jointvel joint="motor3" name="dq_M3"/>
+    <accelerometer site="imu_elbow" name="a1"/>
+    <accelerometer site="imu_tcp" name="a2"/>
+    <gyro site="imu_elbow" name="gyro1"/>
+    <gyro site="imu_tcp" name="gyro2"/>
   </sensor>
 </mujoco>

@@ -62,7 +62,11 @@ def test_model_build(tmp_path: Path) -> None:
     import mujoco
 
     m = mujoco.MjModel.from_xml_path(str(out))
-    assert m.nu == 3 and m.nv == 3 + 3 + 2 * 4 * 3
+    # motors, gears, per node two bending hinges (+ torsion in beam 1 only, by default)
+    assert m.nu == 3 and m.nv == 3 + 3 + 4 * 3 + 4 * 2
+    res = _cli("model", "build", "--segments", "4", "--torsion-link2", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert mujoco.MjModel.from_xml_path(str(out)).nv == 3 + 3 + 2 * 4 * 3
 
 
 def test_model_validate_json() -> None:
@@ -116,3 +120,35 @@ def test_plan_table_json() -> None:
     assert cases["ptptom_elastic"]["t_e"] < cases["pctom_elastic"]["t_e"]
     assert data["paper"]["improvement_pct"] == 18.7
     assert 5.0 < data["improvement_pct"] < 35.0
+
+
+def test_simulate(tmp_path: Path) -> None:
+    traj = tmp_path / "poly.npz"
+    assert _cli("plan", "poly", "--out", str(traj)).returncode == 0
+    out = tmp_path / "run.npz"
+    res = _cli("simulate", str(traj), "--controller", "ac", "--plant", "reduced", "--out",
+               str(out), "--hold", "0.2", "--rrd", str(tmp_path / "run.rrd"))  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["rms_tcp_acc_error_m_s2"] < 0.05
+    assert out.exists() and (tmp_path / "run.rrd").stat().st_size > 1000
+
+
+def test_simulate_bad_input(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, t=np.arange(3.0), q_A=np.zeros((3, 3)))
+    res = _cli("simulate", str(bad), "--controller", "pd", "--out", str(tmp_path / "r.npz"))
+    assert res.returncode == 2 and "missing key(s)" in res.stderr and "dq_A" in res.stderr
+    assert "Traceback" not in res.stderr
+    traj = tmp_path / "poly.npz"
+    assert _cli("plan", "poly", "--out", str(traj)).returncode == 0
+    with np.load(traj) as d:
+        arrays = dict(d.items())
+    arrays["Q_A"] = arrays["Q_A"][:, :2]
+    wrong = tmp_path / "wrong.npz"
+    np.savez(wrong, **arrays)
+    res = _cli("simulate", str(wrong), "--controller", "pd", "--out", str(tmp_path / "r.npz"))
+    assert res.returncode == 2 and "'Q_A' must have shape (2626, 3), got (2626, 2)" in res.stderr
+    res = _cli("simulate", str(traj), "--controller", "lqr", "--out", str(tmp_path / "r.npz"))
+    assert res.returncode == 2 and "invalid choice: 'lqr'" in res.stderr
+    assert not (tmp_path / "r.npz").exists()

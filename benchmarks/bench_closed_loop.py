@@ -1,0 +1,62 @@
+"""Benchmark: real-time factor of a closed-loop run (fig.-6 trajectory, AC and PD).
+
+Side by side in the same process: the physics alone (``mj_step`` over the same number of
+steps, in C) as the baseline, the MJCF plant in closed loop, and the reduced-model plant.
+Real-time factor = simulated seconds / wall seconds; medians of the repeats. Prints JSON.
+Run: ``python benchmarks/bench_closed_loop.py``. Target (issue 4): >= 10x for the default robot.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import mujoco
+import numpy as np
+
+from controllers.laws import make_controller
+from flexsim.mjcf import MjcfOptions, build_robot
+from flexsim.params import load_params
+from flexsim.path import Path
+from flexsim.reduced import build_reduced_model
+from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
+from planners.polynomial import polynomial_trajectory
+
+
+def main(repeats: int = 5) -> dict[str, object]:
+    params = load_params()
+    model = build_reduced_model(params)
+    traj = polynomial_trajectory(model, Path.from_params(params), 1.05)
+    opts = SimOptions()
+    out: dict[str, object] = {"trajectory_s": traj.duration, "settle_s": opts.settle,
+                              "hold_s": opts.hold, "repeats": repeats}  # fmt: skip
+    for timestep in (4e-4, 2e-4):
+        robot = build_robot(params, MjcfOptions(timestep=timestep))
+        row: dict[str, object] = {"nv": robot.model.nv}
+        for c in ("pd", "ac"):
+            law = make_controller(c, model)
+            simulate(MjcfPlant(robot), law, traj, opts)  # warm-up (compiles, caches)
+            rtf = [simulate(MjcfPlant(robot), law, traj, opts).meta["realtime_factor"]
+                   for _ in range(repeats)]  # fmt: skip
+            row[f"rtf_closed_loop_{c}"] = float(np.median(rtf))
+        d = mujoco.MjData(robot.model)
+        n = round((opts.settle + traj.duration + opts.hold) / timestep)
+        phys = []
+        for _ in range(repeats):
+            mujoco.mj_resetData(robot.model, d)
+            t0 = time.perf_counter()
+            mujoco.mj_step(robot.model, d, n)
+            phys.append(n * timestep / (time.perf_counter() - t0))
+        row["rtf_physics_only"] = float(np.median(phys))
+        row["us_per_physics_step"] = float(timestep / np.median(phys) * 1e6)
+        out[f"mjcf_timestep_{timestep:g}"] = row
+    law = make_controller("ac", model)
+    rtf = [simulate(ReducedPlant(model), law, traj, opts).meta["realtime_factor"]
+           for _ in range(repeats)]  # fmt: skip
+    out["reduced_rtf_closed_loop_ac"] = float(np.median(rtf))
+    print(json.dumps(out, indent=1))
+    return out
+
+
+if __name__ == "__main__":
+    main()

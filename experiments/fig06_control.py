@@ -1,0 +1,87 @@
+"""Figure 6: control verification. PD (motor joint PD, no feed-forward) vs AC (flatness-based
+feed-forward + the feedback of eq. (17) with the eq.-(20) accelerometer estimate) on the MJCF
+robot, along the degree-9 line, T = 1.05 s: TCP accelerations 3a_2 against the desired ones.
+
+Summary: ``rms_tcp_acc_error`` (RMS of |a2 - a2_des| over the motion) and
+``residual_vibration`` (RMS of |a2 - a2_des| over the hold phase after the motion), each
+``{"pd", "ac"}`` in m/s^2; and the RMS error of the eq.-(20) estimate against the true gear
+spring torque per axis.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from experiments.common import Context, rms_norm, save_figure, write_summary
+from flexsim.rerun_log import write_rrd
+
+NAME = "fig06_control"
+
+
+def run(ctx: Context) -> dict[str, Any]:
+    folder = ctx.folder(NAME)
+    traj = ctx.reference
+    runs = {name: ctx.run("mjcf", name, traj) for name in ("pd", "ac")}
+    tcp = traj.tcp if traj.tcp is not None else ctx.model.kinematics.fk(traj.q_A)[1]
+    acc = np.gradient(np.gradient(tcp, traj.t, axis=0), traj.t, axis=0)
+    err, resid, q_err, peak = {}, {}, {}, {}
+    for name, r in runs.items():
+        e = r["a2"] - r["a2_des"]
+        err[name] = rms_norm(e[r.phase("motion")])
+        resid[name] = rms_norm(e[r.phase("hold")])
+        peak[name] = float(np.max(np.linalg.norm(e, axis=1)))
+        dq = (r["Q_A_est"] - r["Q_A_true"])[~r.phase("settle")]
+        q_err[name] = np.sqrt(np.mean(dq**2, axis=0))
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ref = runs["ac"]
+    for i, ax in enumerate(axes):
+        ax.plot(ref.t, ref["a2_des"][:, i], "k", lw=1, label="desired")
+        ax.plot(runs["pd"].t, runs["pd"]["a2"][:, i], label="PD")
+        ax.plot(ref.t, ref["a2"][:, i], "--", label="AC")
+        ax.set_ylabel(f"$a_{{{'xyz'[i]},2}}$ [m/s$^2$]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[0].set_title(
+        f"RMS error PD {err['pd']:.3f}, AC {err['ac']:.3f} m/s$^2$; residual "
+        f"vibration PD {resid['pd']:.3f}, AC {resid['ac']:.4f} m/s$^2$",
+        fontsize=9,
+    )
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle("Fig. 6: TCP accelerations, PD vs acceleration control (AC), MJCF robot")
+    fig.tight_layout()
+    png = save_figure(fig, folder / f"{NAME}.png")
+    rrd = write_rrd(
+        folder / f"{NAME}.rrd",
+        {"ac": (runs["ac"], ctx.robot), "pd": (runs["pd"], ctx.robot)},
+        kinematics=ctx.model.kinematics,
+        name=NAME,
+    )
+    summary = {
+        "experiment": NAME,
+        "trajectory": {
+            "kind": "polynomial",
+            "degree": 9,
+            "duration_s": traj.duration,
+            "peak_tcp_acceleration_m_s2": float(np.max(np.linalg.norm(acc, axis=1))),
+        },
+        "rms_tcp_acc_error": err,
+        "residual_vibration": resid,
+        "units": {"rms_tcp_acc_error": "m/s^2", "residual_vibration": "m/s^2"},
+        "improvement_factor": {
+            "rms_tcp_acc_error": err["pd"] / err["ac"],
+            "residual_vibration": resid["pd"] / resid["ac"],
+        },
+        "peak_tcp_acc_error_m_s2": peak,
+        "Q_A_estimate_rms_error_Nm": q_err,
+        "hold_s": ref.meta["hold_s"],
+        "sensor_delay_s": ref.meta["sensor_delay_s"],
+        "gains": ref.meta["controller"]["gains"],
+        "realtime_factor": {k: r.meta["realtime_factor"] for k, r in runs.items()},
+        "files": {"png": Path(png).name, "rrd": Path(rrd).name},
+    }
+    write_summary(folder, summary)
+    return summary

@@ -1,0 +1,505 @@
+"""Closed-loop simulation: a controller of :mod:`controllers.laws` against a plant at the cycle.
+
+Plants: :class:`MjcfPlant` (the "real robot", MuJoCo) and :class:`ReducedPlant` (the reduced
+model of eqs. (12)-(14), RK4 over each cycle), with one interface. Per control cycle k
+(t_k = k T, T = 400 us):
+
+1. the controller gets the sample taken at t_(k-d) (d = sensor delay in cycles, default 1) plus
+   optional seeded noise, and the reference row at t_k, and computes the drive command u_k;
+2. the plant holds u_k (motor side, clipped to the torque limit) over [t_k, t_(k+1)) in its own
+   substeps, and samples its sensors at t_k.
+
+The sample at t_k does not depend on u_k: the link is behind the gear spring, so the motor torque
+changes the rotor's acceleration only and the accelerometers on the links see it through the
+spring, one step later (exact in both plants; MuJoCo's accelerometer of the first substep is
+therefore the sample at t_k). Sample layout (:data:`SAMPLE_LAYOUT`): q_M, dq_M, a1, a2, gyro1,
+gyro2 (18,), link side, accelerometers in their sensor frames with gravity (they read +g at rest).
+
+A run has a settle phase before the trajectory (holding its start) and a hold phase after it
+(holding its end), so the start transient dies out and residual vibration is visible. It starts
+from the static equilibrium of the plant with the motors at the controller's start reference
+(springs pre-loaded by gravity), not from the undeformed pose.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from functools import cached_property
+from typing import Any, Protocol
+
+import casadi as ca
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.laws import ControlLaw
+from flexsim.codegen import BoundFunction, compile_function
+from flexsim.kinematics import UnreachableError
+from flexsim.mjcf import Robot, SimulationUnstableError
+from flexsim.reduced import ReducedModel
+from flexsim.runlog import RunLog
+from flexsim.statics import solve_equilibrium
+from flexsim.trajectory import Trajectory
+
+__all__ = [
+    "SAMPLE_LAYOUT",
+    "MjcfPlant",
+    "Plant",
+    "ReducedPlant",
+    "SensorNoise",
+    "SimOptions",
+    "simulate",
+]
+
+log = logging.getLogger(__name__)
+log.addHandler(logging.NullHandler())
+FloatArray = NDArray[np.float64]
+
+#: the sample vector, (name, slice)
+SAMPLE_LAYOUT = {
+    "q_M": slice(0, 3),
+    "dq_M": slice(3, 6),
+    "a1": slice(6, 9),
+    "a2": slice(9, 12),
+    "gyro1": slice(12, 15),
+    "gyro2": slice(15, 18),
+}
+N_SAMPLE = 18
+#: check the plant for divergence every this many cycles (10 ms)
+CHECK_EVERY = 25
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white Gaussian sensor noise, per sample (0: none)."""
+
+    q_M: float = 0.0  # [rad]
+    dq_M: float = 0.0  # [rad/s]
+    acc: float = 0.0  # [m/s^2]
+    gyro: float = 0.0  # [rad/s]
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for k in ("q_M", "dq_M", "acc", "gyro"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"noise std {k} must be finite and >= 0, got {v}")
+
+    @property
+    def any(self) -> bool:
+        return any(getattr(self, k) > 0 for k in ("q_M", "dq_M", "acc", "gyro"))
+
+    def draw(self, n: int) -> FloatArray:
+        """(n, 18) noise in the sample layout from ``numpy.random.default_rng(seed)``."""
+        std = np.repeat([self.q_M, self.dq_M, self.acc, self.acc, self.gyro, self.gyro], 3)
+        return np.random.default_rng(self.seed).standard_normal((n, N_SAMPLE)) * std
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Options of :func:`simulate`. Times in s."""
+
+    settle: float = 0.3  # before the trajectory, holding its start
+    hold: float = 1.0  # after the trajectory, holding its end
+    sensor_delay: float | None = None  # default: the parameter file's (one cycle); rounded
+    noise: SensorNoise = SensorNoise()
+    #: feedback against the reference delayed like the samples (see :func:`simulate`)
+    delay_matched_reference: bool = True
+    #: feed-forward evaluated at the middle of each cycle (see :func:`simulate`)
+    midpoint_feedforward: bool = True
+    record_qpos: bool = True  # keep the MJCF qpos at every cycle (for replay in rerun)
+
+    def __post_init__(self) -> None:
+        for k in ("settle", "hold"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{k} must be a finite time >= 0 s, got {v}")
+        if self.sensor_delay is not None and not (
+            math.isfinite(self.sensor_delay) and 0 <= self.sensor_delay <= 0.1
+        ):
+            raise ValueError(f"sensor_delay must be in [0, 0.1] s, got {self.sensor_delay}")
+
+
+class Plant(Protocol):
+    """What :func:`simulate` needs from a plant."""
+
+    name: str
+    cycle: float
+    samples: FloatArray  # (n, 18) filled by step(k)
+    ctrl: FloatArray  # (3,) the drive command buffer the controller writes (motor side)
+
+    def start(self, n: int, q_M0: FloatArray) -> FloatArray:
+        """Allocate logs for n cycles, go to the static equilibrium with the motors at q_M0,
+        return the sample (18,) at that state."""
+        ...
+
+    def presample(self) -> FloatArray:
+        """The sample at the current time (before the step); for a zero sensor delay."""
+        ...
+
+    def step(self, k: int) -> None:
+        """Record cycle k (sample at t_k, truth) and advance one cycle under ``ctrl``."""
+        ...
+
+    def check(self, k: int) -> None:
+        """Raise SimulationUnstableError if the run diverged before cycle k."""
+        ...
+
+    def results(self, t: FloatArray) -> dict[str, FloatArray]:
+        """Run-log fields (n, 3), bending moments (n, nodes) and optionally qpos."""
+        ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+# ---- the MJCF robot --------------------------------------------------------------------------
+class MjcfPlant:
+    """The MuJoCo robot of :mod:`flexsim.mjcf` under motor-torque commands."""
+
+    name = "mjcf"
+
+    def __init__(self, robot: Robot, *, record_qpos: bool = True) -> None:
+        self.robot = robot
+        m = robot.model
+        self.cycle = float(robot.params.sensors.control_cycle)
+        sub = self.cycle / m.opt.timestep
+        if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
+            raise ValueError(
+                f"the MJCF timestep {m.opt.timestep:g} s must divide the control "
+                f"cycle {self.cycle:g} s"
+            )
+        self.substeps = round(sub)
+        if m.nsensordata != N_SAMPLE:
+            raise ValueError(f"MJCF robot has {m.nsensordata} sensor values, expected {N_SAMPLE}")
+        self.data = mujoco.MjData(m)
+        self.record_qpos = record_qpos
+        self.samples = np.zeros((0, N_SAMPLE))
+        self.ctrl = self.data.ctrl  # a view of MuJoCo's memory: the controller writes it
+        d = self.data
+        self._views = (d.qpos, d.sensordata, d.qfrc_spring, d.site_xpos[robot.site_ids["tcp"]])
+
+    def start(self, n: int, q_M0: FloatArray) -> FloatArray:
+        m, d, r = self.robot.model, self.data, self.robot
+        mujoco.mj_resetData(m, d)
+        r.set_pose(d, np.asarray(q_M0, dtype=float))
+        qpos = solve_equilibrium(m, d, d.qpos.copy(), r.elastic_dofs)
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0
+        d.time = 0.0
+        mujoco.mj_forward(m, d)
+        self.samples = np.zeros((n, N_SAMPLE))
+        self._spring = np.zeros((n, m.nv))
+        self._tcp = np.zeros((n, 3))
+        self._qpos = np.zeros((n, m.nq)) if self.record_qpos else None
+        self._warn0 = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number
+        return np.array(d.sensordata)
+
+    def presample(self) -> FloatArray:
+        mujoco.mj_forward(self.robot.model, self.data)
+        return np.array(self.data.sensordata)
+
+    def step(self, k: int) -> None:
+        m, d = self.robot.model, self.data
+        qpos, sensordata, spring, tcp = self._views
+        if self._qpos is not None:
+            self._qpos[k] = qpos
+        mujoco.mj_step(m, d)  # its forward pass is at t_k: sensors, springs, sites
+        self.samples[k] = sensordata
+        self._spring[k] = spring
+        self._tcp[k] = tcp
+        if self.substeps > 1:
+            mujoco.mj_step(m, d, self.substeps - 1)
+
+    def check(self, k: int) -> None:
+        d = self.data
+        warn = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
+        bad = warn.number > self._warn0
+        if not bad and np.all(np.isfinite(d.qvel)) and np.max(np.abs(d.qvel)) < 1e4:
+            return
+        m = self.robot.model
+        dof = (
+            int(warn.lastinfo) if bad else int(np.argmax(np.nan_to_num(np.abs(d.qvel), nan=np.inf)))
+        )
+        jname = m.joint(int(m.dof_jntid[min(max(dof, 0), m.nv - 1)])).name
+        t1 = k * self.cycle
+        raise SimulationUnstableError(
+            f"MJCF simulation unstable between t = {t1 - CHECK_EVERY * self.cycle:.4f} s and "
+            f"{t1:.4f} s (from the start of the settle phase) in joint '{jname}'"
+        )
+
+    def results(self, t: FloatArray) -> dict[str, FloatArray]:
+        r = self.robot
+        S, P = self.samples, self._spring
+        out = {k: S[:, s].copy() for k, s in SAMPLE_LAYOUT.items()}
+        out["tcp"] = self._tcp.copy()
+        try:
+            out["q_A"] = r.kinematics.ik(self._tcp)
+        except UnreachableError as e:
+            raise SimulationUnstableError(
+                f"the TCP left the workspace at t = {t[e.index]:.4f} s: {e}"
+            ) from None
+        out["Q_A_true"] = P[:, r.gear_dofs].copy()
+        b1y, b1z = r.beam_dofs(0, "bend_y"), r.beam_dofs(0, "bend_z")
+        b2y, b2z = r.beam_dofs(1, "bend_y"), r.beam_dofs(1, "bend_z")
+        out["bending_moment"] = P[:, np.concatenate([b1y, b2y])].copy()
+        out["bending_moment_out"] = P[:, np.concatenate([b1z, b2z])].copy()
+        W = r.params.tube.section_modulus
+        out["sigma_b"] = np.stack([P[:, b1z[0]], P[:, b1y[0]], P[:, b2y[0]]], axis=1) / W
+        if self._qpos is not None:
+            out["qpos"] = self._qpos.copy()
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        o = self.robot.options
+        return {
+            "plant": "mjcf",
+            "segments": o.segments,
+            "torsion": o.torsion,
+            "timestep_s": self.robot.model.opt.timestep,
+            "substeps": self.substeps,
+            "integrator": o.integrator,
+            "nv": self.robot.model.nv,
+            "params_digest": self.robot.params.digest(),
+        }
+
+
+# ---- the reduced model -----------------------------------------------------------------------
+class ReducedPlant:
+    """The reduced model of eqs. (12)-(14) as a plant: classical RK4, ``substeps`` per cycle,
+    compiled once (the cycle map x_k, u_k -> sample at t_k, x_(k+1))."""
+
+    name = "reduced"
+
+    def __init__(self, model: ReducedModel, *, substeps: int = 4) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.model = model
+        self.cycle = float(model.params.sensors.control_cycle)
+        self.substeps = substeps
+        self.samples = np.zeros((0, N_SAMPLE))
+        self._x = np.zeros((0, 12))
+        self.ctrl = self._bound.inputs[1]
+
+    @cached_property
+    def cycle_function(self) -> ca.Function:
+        m = self.model
+        f = m.functions["rhs"]
+        x = ca.SX.sym("x", 12)
+        u_motor = ca.SX.sym("u_motor", 3)
+        lim = ca.DM(m.params.limits.Q_M_motor)
+        Q_M = ca.fmin(ca.fmax(u_motor, -lim), lim) * ca.DM(m.params.drives.gear_ratio)
+        h = self.cycle / self.substeps
+        xk = x
+        for _ in range(self.substeps):
+            k1 = f(xk, Q_M)
+            k2 = f(xk + 0.5 * h * k1, Q_M)
+            k3 = f(xk + 0.5 * h * k2, Q_M)
+            k4 = f(xk + h * k3, Q_M)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ddq_A = f(x, ca.DM.zeros(3))[9:12]  # link acceleration does not depend on Q_M
+        imu = m.functions["imu"](x[6:9], x[9:12], ddq_A)
+        sample = ca.vertcat(x[0:3], x[3:6], imu[2], imu[3], imu[4], imu[5])
+        return ca.Function(
+            "reduced_cycle", [x, u_motor], [sample, xk], ["x", "u_motor"], ["sample", "x_next"]
+        )
+
+    @cached_property
+    def _bound(self) -> BoundFunction:
+        return BoundFunction(compile_function(self.cycle_function, enabled=self.model.compiled))
+
+    def static_link_angles(self, q_M0: FloatArray) -> FloatArray:
+        """q_A with K (q_M0 - q_A) + Q_G,A(q_A) = 0 (Newton, numeric Jacobian)."""
+        m = self.model
+        q = np.array(q_M0, dtype=float)
+        for _ in range(50):
+            r = m.K @ (q_M0 - q) + m.gravity_torque(q)
+            if np.max(np.abs(r)) < 1e-10:
+                return q
+            J = np.empty((3, 3))
+            for j in range(3):
+                e = np.zeros(3)
+                e[j] = 1e-7
+                J[:, j] = (m.K @ (q_M0 - q - e) + m.gravity_torque(q + e) - r) / 1e-7
+            q = q - np.linalg.solve(J, r)
+        raise SimulationUnstableError(
+            f"no static equilibrium of the reduced model at q_M = {np.asarray(q_M0).tolist()}"
+        )
+
+    def start(self, n: int, q_M0: FloatArray) -> FloatArray:
+        q_M0 = np.asarray(q_M0, dtype=float)
+        b = self._bound
+        b.inputs[0][:] = np.concatenate(
+            [q_M0, np.zeros(3), self.static_link_angles(q_M0), np.zeros(3)]
+        )
+        self.samples = np.zeros((n, N_SAMPLE))
+        self._x = np.zeros((n, 12))
+        return self.presample()
+
+    def presample(self) -> FloatArray:
+        b = self._bound
+        u = b.inputs[1].copy()
+        b()  # the sample does not depend on the command
+        b.inputs[1][:] = u
+        return b.outputs[0].copy()
+
+    def step(self, k: int) -> None:
+        b = self._bound
+        x_in = b.inputs[0]
+        self._x[k] = x_in
+        b()
+        self.samples[k] = b.outputs[0]
+        x_in[:] = b.outputs[1]
+
+    def check(self, k: int) -> None:
+        x = self._bound.inputs[0]
+        if np.all(np.isfinite(x)) and np.max(np.abs(x[[3, 4, 5, 9, 10, 11]])) < 1e4:
+            return
+        t1 = k * self.cycle
+        raise SimulationUnstableError(
+            f"reduced-model simulation unstable between t = {t1 - CHECK_EVERY * self.cycle:.4f}"
+            f" s and {t1:.4f} s (from the start of the settle phase)"
+        )
+
+    def results(self, t: FloatArray) -> dict[str, FloatArray]:
+        m = self.model
+        X = self._x
+        S = self.samples
+        out = {k: S[:, s].copy() for k, s in SAMPLE_LAYOUT.items()}
+        out["q_A"] = X[:, 6:9].copy()
+        _, out["tcp"] = m.kinematics.fk(X[:, 6:9])
+        out["Q_A_true"] = (X[:, 0:3] - X[:, 6:9]) @ m.K.T
+        out["sigma_b"] = out["Q_A_true"] / m.params.tube.section_modulus  # eq. (34)
+        out["bending_moment"] = np.zeros((len(X), 0))
+        out["bending_moment_out"] = np.zeros((len(X), 0))
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "plant": "reduced",
+            "integrator": "rk4",
+            "substeps": self.substeps,
+            "K": self.model.K.tolist(),
+            "params_digest": self.model.params.digest(),
+        }
+
+
+# ---- the loop --------------------------------------------------------------------------------
+def simulate(
+    plant: Plant,
+    law: ControlLaw,
+    trajectory: Trajectory,
+    options: SimOptions | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> RunLog:
+    """Run ``law`` on ``plant`` along ``trajectory`` (settle, motion, hold). See the module doc.
+
+    Raises:
+        ValueError: a trajectory that does not start and end at rest, or a bad option.
+        SimulationUnstableError: the plant diverged (names the time window and the joint).
+    """
+    opt = options or SimOptions()
+    T = plant.cycle
+    delay = law.model.params.sensors.sensor_delay if opt.sensor_delay is None else opt.sensor_delay
+    d = round(delay / T)
+    n_settle, n_hold = round(opt.settle / T), round(opt.hold / T)
+    n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
+    n = n_settle + n_motion + n_hold
+    t = (np.arange(n, dtype=float) - n_settle) * T
+    z = trajectory.flat_output_at(t + trajectory.t[0])
+    model = law.model
+    flat = model.flat_outputs(z)
+    R = law.references(z, flat)
+    if opt.midpoint_feedforward:
+        # the drive holds u_k over [t_k, t_k + T): its best constant is the mean of u_ref
+        # there, which is u_ref(t_k + T/2) to O(T^2); at t_k it would lag by half a cycle
+        zm = trajectory.flat_output_at(t + 0.5 * T + trajectory.t[0])
+        R[:, 12:15] = law.references(zm, model.flat_outputs(zm))[:, 12:15]
+
+    if opt.delay_matched_reference and d > 0:
+        # feedback compares the sample from t_(k-d) with the reference at t_(k-d), so a perfectly
+        # tracked motion gives zero error; the feed-forward u_ref stays the current one
+        R = np.concatenate(
+            [np.vstack([np.repeat(R[:1, :12], d, 0), R[:-d, :12]]), R[:, 12:]], axis=1
+        )
+
+    step = law.bound_step()
+    y_in, r_in, g_in, xf_in = step.inputs
+    g_in[:] = law.gain_vector()
+    y0 = plant.start(n, R[0, 0:3])
+    y_in[:] = y0[:12]
+    r_in[:] = R[0]
+    step()
+    xf_in[:] = law.filter_state(step.outputs[1][3:6])
+    step.bind_output(0, plant.ctrl)  # the command goes straight into the plant
+    log_out, xf_out = step.outputs[1], step.outputs[2]
+    noise = opt.noise.draw(n)[:, :12] if opt.noise.any else None
+    L = np.zeros((n, 9))  # u_motor, Q_A_est, dQ_A_est
+    S = plant.samples
+    if progress:
+        progress(f"simulating {n * T:.2f} s ({n} cycles) of '{law.name}' on the {plant.name} plant")
+    wall0 = time.perf_counter()
+    for k in range(n):
+        if d == 0:
+            y_in[:] = plant.presample()[:12]
+        elif k >= d:
+            y_in[:] = S[k - d, :12]
+        else:
+            y_in[:] = y0[:12]
+        if noise is not None:
+            y_in += noise[k]
+        r_in[:] = R[k]
+        step()
+        xf_in[:] = xf_out
+        L[k] = log_out
+        plant.step(k)
+        if k % CHECK_EVERY == CHECK_EVERY - 1:
+            plant.check(k + 1)
+    plant.check(n)
+    wall = time.perf_counter() - wall0
+    U, QE, DQE = L[:, 0:3], L[:, 3:6], L[:, 6:9]
+
+    out = plant.results(t)
+    qpos = out.pop("qpos", None)
+    imu = model.imu(z[0], z[1], z[2])
+    _, tcp_des = model.kinematics.fk(z[0])
+    out.update(
+        Q_A_est=QE,
+        dQ_A_est=DQE,
+        u_motor=U,
+        q_A_des=z[0],
+        tcp_des=tcp_des,
+        a1_des=imu["a1"],
+        a2_des=imu["a2"],
+        Q_A_des=flat["Q_A"],
+        dQ_A_des=flat["dQ_A"],
+    )
+    meta = {
+        "plant": plant.describe(),
+        "controller": law.describe(),
+        "trajectory": trajectory.meta,
+        "trajectory_duration_s": trajectory.duration,
+        "cycle_s": T,
+        "sensor_delay_s": d * T,
+        "sensor_delay_cycles": d,
+        "delay_matched_reference": opt.delay_matched_reference,
+        "midpoint_feedforward": opt.midpoint_feedforward,
+        "noise": asdict(opt.noise),
+        "settle_s": n_settle * T,
+        "hold_s": n_hold * T,
+        "wall_s": wall,
+        "realtime_factor": n * T / wall,
+    }
+    log.info(
+        "%s on %s: %.2f s simulated in %.2f s (%.1fx real time)",
+        law.name,
+        plant.name,
+        n * T,
+        wall,
+        n * T / wall,
+    )
+    return RunLog(t, out, qpos, meta)

@@ -1,0 +1,180 @@
+"""Closed loop: the simulator on both plants, PD vs AC, the estimator on the real robot."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.laws import make_controller
+from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
+from flexsim.params import RobotParams
+from flexsim.path import Path as FlexPath
+from flexsim.reduced import ReducedModel
+from flexsim.rerun_log import write_rrd
+from flexsim.runlog import RunLog, RunLogFileError
+from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions, simulate
+from flexsim.trajectory import Trajectory
+from planners.polynomial import polynomial_trajectory
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+@pytest.fixture(scope="module")
+def fig6(model: ReducedModel, line: FlexPath) -> Trajectory:
+    return polynomial_trajectory(model, line, 1.05)
+
+
+@pytest.fixture(scope="module")
+def robot(params: RobotParams):  # type: ignore[no-untyped-def]
+    return build_robot(params, MjcfOptions(timestep=4e-4))
+
+
+@pytest.fixture(scope="module")
+def mjcf_runs(robot, model: ReducedModel, fig6: Trajectory) -> dict[str, RunLog]:  # type: ignore[no-untyped-def]
+    opts = SimOptions(hold=0.6)
+    return {
+        c: simulate(MjcfPlant(robot), make_controller(c, model), fig6, opts) for c in ("pd", "ac")
+    }
+
+
+def test_ac_on_the_reduced_model_is_almost_exact(model: ReducedModel, fig6: Trajectory) -> None:
+    """Zero noise, no delay: the feed-forward is exact there; measured max error 3e-3 m/s^2
+    (ZOH of the drive command and RK4), q_A within 2.5e-6 rad."""
+    run = simulate(
+        ReducedPlant(model),
+        make_controller("ac", model),
+        fig6,
+        SimOptions(sensor_delay=0.0, hold=0.3),
+    )
+    e = run["a2"] - run["a2_des"]
+    assert np.max(np.abs(e)) < 0.01
+    assert np.max(np.abs(run["q_A"] - run["q_A_des"])) < 1e-5
+    assert run.meta["sensor_delay_cycles"] == 0
+
+
+def test_eq18_torque_reference_is_what_costs_accuracy(
+    model: ReducedModel, fig6: Trajectory
+) -> None:
+    """The paper's literal Q_A,d of eq. (18) against the eq.-(20) estimate: the estimator's
+    lumped-mass error becomes a disturbance (measured: 0.19 vs 0.003 m/s^2 peak)."""
+    opts = SimOptions(sensor_delay=0.0, hold=0.3)
+    lit = simulate(
+        ReducedPlant(model), make_controller("ac", model, torque_reference="eq18"), fig6, opts
+    )
+    con = simulate(ReducedPlant(model), make_controller("ac", model), fig6, opts)
+    err = [np.max(np.abs(r["a2"] - r["a2_des"])) for r in (lit, con)]
+    assert err[0] > 10 * err[1]
+
+
+def test_ac_beats_pd_on_the_real_robot(mjcf_runs: dict[str, RunLog]) -> None:
+    """Fig. 6: measured RMS error 5.06 (PD) vs 0.36 (AC) m/s^2, residual vibration 0.86 vs
+    0.015 m/s^2 (hold 1 s; here 0.6 s)."""
+    err, resid = {}, {}
+    for c, r in mjcf_runs.items():
+        e = r["a2"] - r["a2_des"]
+        err[c], resid[c] = _rms(e[r.phase("motion")]), _rms(e[r.phase("hold")])
+    assert err["pd"] > 5 * err["ac"]
+    assert resid["pd"] > 5 * resid["ac"]
+    assert err["ac"] < 1.0  # m/s^2, against a peak of 18
+
+
+def test_estimator_tracks_the_true_gear_torque(mjcf_runs: dict[str, RunLog]) -> None:
+    """Eq. (20) on the MJCF robot: measured RMS error 0.9 / 2.1 / 1.5 N m (AC run)."""
+    r = mjcf_runs["ac"]
+    sel = ~r.phase("settle")
+    err = np.sqrt(np.mean((r["Q_A_est"] - r["Q_A_true"])[sel] ** 2, axis=0))
+    scale = np.sqrt(np.mean(r["Q_A_true"][sel] ** 2, axis=0))
+    assert np.all(err < 4.0)
+    assert np.all(err < 0.1 * scale)  # measured 2.4 / 2.1 / 7.2 %
+
+
+def test_run_starts_in_static_equilibrium(mjcf_runs: dict[str, RunLog]) -> None:
+    """The springs start pre-loaded by gravity: nothing moves in the settle phase."""
+    r = mjcf_runs["ac"]
+    settle = r.phase("settle")
+    assert np.max(np.abs(r["a2"][settle] - r["a2"][0])) < 0.02
+    # the torque loop trims the start by 12 um (MJCF vs reduced-model statics), measured
+    assert np.max(np.abs(r["tcp"][settle] - r["tcp"][0])) < 1e-4
+    # and the start is the sagged pose, not the undeformed one: the gear carries gravity
+    assert np.all(np.abs(r["Q_A_true"][0, 1:]) > 10.0)
+
+
+def test_sensor_delay_and_noise(model: ReducedModel, fig6: Trajectory) -> None:
+    law = make_controller("ac", model)
+    noisy = SimOptions(hold=0.2, sensor_delay=1.6e-3, noise=SensorNoise(acc=0.05, seed=3))
+    a = simulate(ReducedPlant(model), law, fig6, noisy)
+    b = simulate(ReducedPlant(model), law, fig6, noisy)
+    c = simulate(
+        ReducedPlant(model),
+        law,
+        fig6,
+        dataclasses.replace(noisy, noise=SensorNoise(acc=0.05, seed=4)),
+    )
+    assert a.meta["sensor_delay_cycles"] == 4
+    np.testing.assert_array_equal(a["u_motor"], b["u_motor"])  # seeded: reproducible
+    assert np.max(np.abs(a["u_motor"] - c["u_motor"])) > 0
+    assert _rms((a["a2"] - a["a2_des"])[a.phase("motion")]) < 0.2  # still tracks
+
+
+def test_unstable_run_names_time_and_joint(
+    params: RobotParams, model: ReducedModel, fig6: Trajectory
+) -> None:
+    rk4 = build_robot(params, MjcfOptions(timestep=4e-4, integrator="rk4"))
+    with pytest.raises(
+        SimulationUnstableError,
+        match=r"between t = [\d.]+ s and [\d.]+ s .* "
+        r"in joint '\w+'",
+    ):
+        simulate(MjcfPlant(rk4), make_controller("pd", model), fig6, SimOptions(hold=0.0))
+
+
+def test_trajectory_interpolation_is_exact_for_polynomials() -> None:
+    """Degree-9 Hermite interpolation between samples: exact for a degree-9 polynomial."""
+    t = np.linspace(0.0, 1.0, 11)
+    s = t**5 * (126 - 420 * t + 540 * t**2 - 315 * t**3 + 70 * t**4)  # rest-to-rest, degree 9
+    coef = np.polynomial.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+    amp = np.array([0.3, -0.5, 0.8])
+    z = np.stack([coef.deriv(k)(t)[:, None] * amp if k else s[:, None] * amp for k in range(5)])
+    zero = np.zeros_like(z[0])
+    traj = Trajectory(t, *z, zero, zero, zero, zero, zero, zero)
+    tq = np.linspace(-0.1, 1.1, 301)
+    got = traj.flat_output_at(tq)
+    tc = np.clip(tq, 0, 1)
+    for k in range(5):
+        ref = coef.deriv(k)(tc)[:, None] * amp if k else coef(tc)[:, None] * amp
+        if k:
+            ref[(tq < 0) | (tq > 1)] = 0.0
+        np.testing.assert_allclose(got[k], ref, atol=1e-9 * 10**k)
+    moving = Trajectory(t[:6], *z[:, :6], *(np.zeros((6, 3)),) * 6)
+    with pytest.raises(ValueError, match="must be at rest at its end"):
+        moving.flat_output_at(tq)
+
+
+def test_run_log_roundtrip_and_rrd(tmp_path: Path, mjcf_runs: dict[str, RunLog],
+                                   robot, model: ReducedModel) -> None:  # type: ignore[no-untyped-def] # fmt: skip
+    r = mjcf_runs["ac"]
+    out = r.save(tmp_path / "run.npz")
+    back = RunLog.load(out)
+    np.testing.assert_array_equal(back["a2"], r["a2"])
+    assert back.qpos is not None and back.meta["controller"]["controller"] == "ac"
+    assert back["bending_moment"].shape == (len(r.t), 16)
+    np.savez(tmp_path / "bad.npz", t=r.t)
+    with pytest.raises(RunLogFileError, match="missing key"):
+        RunLog.load(tmp_path / "bad.npz")
+    rrd = write_rrd(tmp_path / "run.rrd", {"mjcf": (r, robot)}, kinematics=model.kinematics)
+    assert rrd.stat().st_size > 10_000
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if Path(exe).exists():
+        res = subprocess.run(
+            [exe, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120
+        )
+        assert res.returncode == 0, res.stderr
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic: no temp file left behind
