@@ -98,6 +98,15 @@ def compile_functions(fs: list[ca.Function], *, enabled: bool = True) -> dict[st
     return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
 
 
+def _check_columns(f: ca.Function) -> None:
+    for i in range(f.n_in()):
+        if f.size2_in(i) != 1:
+            raise ValueError(f"{f.name()}: input {i} must be a column vector")
+    for j in range(f.n_out()):
+        if f.size2_out(j) != 1:
+            raise ValueError(f"{f.name()}: output {j} must be a column vector")
+
+
 class MappedEvaluator:
     """Evaluate a function of column vectors at n samples, zero-copy through CasADi buffers.
 
@@ -107,12 +116,7 @@ class MappedEvaluator:
     """
 
     def __init__(self, f: ca.Function) -> None:
-        for i in range(f.n_in()):
-            if f.size2_in(i) != 1:
-                raise ValueError(f"{f.name()}: input {i} must be a column vector")
-        for j in range(f.n_out()):
-            if f.size2_out(j) != 1:
-                raise ValueError(f"{f.name()}: output {j} must be a column vector")
+        _check_columns(f)
         self.f = f
         self._mapped: dict[int, ca.Function] = {}
 
@@ -153,12 +157,7 @@ class BoundFunction:
     """
 
     def __init__(self, f: ca.Function) -> None:
-        for i in range(f.n_in()):
-            if f.size2_in(i) != 1:
-                raise ValueError(f"{f.name()}: input {i} must be a column vector")
-        for j in range(f.n_out()):
-            if f.size2_out(j) != 1:
-                raise ValueError(f"{f.name()}: output {j} must be a column vector")
+        _check_columns(f)
         self.f = f
         self.inputs = [np.zeros(f.size1_in(i)) for i in range(f.n_in())]
         self.outputs = [np.zeros(f.size1_out(j)) for j in range(f.n_out())]

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.trajectory import atomic_save_npz
+from flexsim.trajectory import atomic_save_npz, read_npz
 
 __all__ = ["RUN_FIELDS", "RunLog", "RunLogFileError"]
 
@@ -112,13 +112,7 @@ class RunLog:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> RunLog:
         p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                files = dict(data.items())
-        except FileNotFoundError:
-            raise RunLogFileError(f"run log {p} does not exist") from None
-        except (OSError, ValueError) as e:
-            raise RunLogFileError(f"{p} is not a run-log .npz file: {e}") from None
+        files = read_npz(p, "run-log", RunLogFileError)
         missing = [k for k in ("t", *RUN_FIELDS, *_OTHER) if k not in files]
         if missing:
             raise RunLogFileError(f"{p}: missing key(s) {missing}")

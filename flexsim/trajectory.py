@@ -28,6 +28,7 @@ __all__ = [
     "Trajectory",
     "TrajectoryFileError",
     "atomic_save_npz",
+    "read_npz",
     "sample_trajectory",
 ]
 
@@ -152,13 +153,7 @@ class Trajectory:
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:
         """Read a trajectory file; :class:`TrajectoryFileError` names a missing key or bad shape."""
         p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                files = dict(data.items())
-        except FileNotFoundError:
-            raise TrajectoryFileError(f"trajectory file {p} does not exist") from None
-        except (OSError, ValueError) as e:
-            raise TrajectoryFileError(f"{p} is not a trajectory .npz file: {e}") from None
+        files = read_npz(p, "trajectory", TrajectoryFileError)
         missing = [k for k in ("t", *REQUIRED_FIELDS) if k not in files]
         if missing:
             raise TrajectoryFileError(f"{p}: missing key(s) {missing}")
@@ -198,6 +193,17 @@ def _validate(arrays: dict[str, Any], where: str) -> None:
     for k, v in arrays.items():
         if v is not None and not np.all(np.isfinite(v)):
             raise TrajectoryFileError(f"{where}: '{k}' contains NaN or inf")
+
+
+def read_npz(p: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
+    """All arrays of an ``.npz`` file; ``error`` names the file when it is missing or not one."""
+    try:
+        with np.load(p, allow_pickle=False) as data:
+            return dict(data.items())
+    except FileNotFoundError:
+        raise error(f"{what} file {p} does not exist") from None
+    except (OSError, ValueError) as e:
+        raise error(f"{p} is not a {what} .npz file: {e}") from None
 
 
 def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
