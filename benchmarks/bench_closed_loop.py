@@ -2,7 +2,8 @@
 
 Side by side in the same process: the physics alone (``mj_step`` over the same number of
 steps, in C) as the baseline, the MJCF plant in closed loop, and the reduced-model plant.
-Real-time factor = simulated seconds / wall seconds; medians of the repeats. Prints JSON.
+Real-time factor = simulated seconds / wall seconds of the whole ``simulate`` call (and of its
+control loop alone); medians of the repeats. Prints JSON.
 Run: ``python benchmarks/bench_closed_loop.py``. Target (issue 4): >= 10x for the default robot.
 """
 
@@ -36,9 +37,11 @@ def main(repeats: int = 5) -> dict[str, object]:
         for c in ("pd", "ac"):
             law = make_controller(c, model)
             simulate(MjcfPlant(robot), law, traj, opts)  # warm-up (compiles, caches)
-            rtf = [simulate(MjcfPlant(robot), law, traj, opts).meta["realtime_factor"]
-                   for _ in range(repeats)]  # fmt: skip
-            row[f"rtf_closed_loop_{c}"] = float(np.median(rtf))
+            metas = [simulate(MjcfPlant(robot), law, traj, opts).meta for _ in range(repeats)]
+            # the whole simulate() call (references, equilibrium start, loop, results) ...
+            row[f"rtf_closed_loop_{c}"] = float(np.median([m["realtime_factor"] for m in metas]))
+            # ... and its control loop alone
+            row[f"rtf_loop_only_{c}"] = float(np.median([m["loop_realtime_factor"] for m in metas]))
         d = mujoco.MjData(robot.model)
         n = round((opts.settle + traj.duration + opts.hold) / timestep)
         phys = []

@@ -60,16 +60,15 @@ class DiscreteFilter:
         """State for a constant input u0 held forever (the derivative output is then 0)."""
         return np.asarray(np.linalg.solve(np.eye(self.n_states) - self.A, self.B * u0), float)
 
-    def apply(self, u: ArrayLike, x0: ArrayLike | None = None) -> FloatArray:
-        """Filter a sampled signal u (n,) or (n, channels) offline (for tests and analysis)."""
+    def apply(self, u: ArrayLike) -> FloatArray:
+        """Filter a sampled signal u (n,) or (n, channels) offline, starting from the steady
+        state of its first sample (``scipy.signal.lfilter`` on the same transfer function)."""
         ua = np.asarray(u, dtype=float)
         uu = ua if ua.ndim == 2 else ua[:, None]
-        y = np.empty_like(uu)
-        for c in range(uu.shape[1]):
-            x = self.steady_state(uu[0, c]) if x0 is None else np.asarray(x0, float)[:, c]
-            for k, uk in enumerate(uu[:, c]):
-                y[k, c] = self.C @ x + self.D * uk
-                x = self.A @ x + self.B * uk
+        b, a = self.transfer_function()
+        zi = scipy.signal.lfilter_zi(b, a)[:, None] * uu[0][None, :]
+        y, _ = scipy.signal.lfilter(b, a, uu, axis=0, zi=zi)
+        y = np.asarray(y, dtype=float)
         return y if ua.ndim == 2 else y[:, 0]
 
 

@@ -11,10 +11,10 @@ import io
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import matplotlib
 
@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from controllers.laws import ControlLaw, make_controller
 from flexsim.atomic import atomic_write, atomic_write_text
+from flexsim.metrics import RESIDUAL_WINDOW
 from flexsim.mjcf import MjcfOptions, Robot, build_robot
 from flexsim.params import RobotParams, load_params
 from flexsim.path import Path as FlexPath
@@ -32,13 +33,14 @@ from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.runlog import RunLog
 from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
 from flexsim.trajectory import Trajectory
+from planners.cases import cached_case_trajectory
 from planners.polynomial import polynomial_trajectory
+from planners.timeopt import PlannerOptions
 
 __all__ = [
     "FIG6_DURATION",
     "Context",
     "nrms",
-    "rms_norm",
     "save_figure",
     "write_summary",
 ]
@@ -50,16 +52,27 @@ FIG6_DURATION = 1.05
 #: stable there, h < 2 x the beam damping time; accelerations agree with 1e-4 s to 0.3 %
 #: normalised RMS, see README)
 EXPERIMENT_TIMESTEP = 4e-4
+#: control intervals of the time-optimal plans (full run; --quick uses QUICK_GRID)
+GRID = 200
+QUICK_GRID = 50
 
 
 @dataclass
 class Context:
-    """The standard setup of the experiments, built lazily and shared within one process."""
+    """The standard setup of the experiments, built lazily and shared within one process.
+
+    ``quick`` plans on a coarser grid (:data:`QUICK_GRID` intervals) and holds the end for just
+    longer than the residual-vibration window; ``use_cache`` reuses planned trajectories from
+    the disk cache (:mod:`planners.cases`). The four cases' plans and AC runs on the MJCF robot
+    are computed once per context and shared by every figure that shows them."""
 
     out: Path
     params_path: Path | None = None
     quick: bool = False
     progress: Callable[[str], None] | None = None
+    use_cache: bool = True
+    _plans: dict[str, Trajectory] = field(default_factory=dict, repr=False)
+    _runs: dict[str, RunLog] = field(default_factory=dict, repr=False)
 
     def say(self, msg: str) -> None:
         if self.progress:
@@ -81,6 +94,32 @@ class Context:
     def path(self) -> FlexPath:
         return FlexPath.from_params(self.params)
 
+    @property
+    def grid(self) -> int:
+        return QUICK_GRID if self.quick else GRID
+
+    @property
+    def sim_options(self) -> SimOptions:
+        """Settle 0.3 s and hold 1 s; quick: 0.1 s and just over the residual window."""
+        if self.quick:
+            return SimOptions(settle=0.1, hold=RESIDUAL_WINDOW + 0.05)
+        return SimOptions()
+
+    def trajectory(self, case: str) -> Trajectory:
+        """The planned trajectory of a case (``pctom_elastic`` ...), from the cache if there."""
+        if case not in self._plans:
+            self._plans[case], _ = cached_case_trajectory(
+                self.model, case, PlannerOptions(N=self.grid), use_cache=self.use_cache,
+                progress=self.progress,
+            )  # fmt: skip
+        return self._plans[case]
+
+    def case_run(self, case: str) -> RunLog:
+        """AC on the MJCF robot along the case's planned trajectory (run once per context)."""
+        if case not in self._runs:
+            self._runs[case] = self.run("mjcf", "ac", self.trajectory(case))
+        return self._runs[case]
+
     def controller(self, name: str) -> ControlLaw:
         return make_controller(name, self.model)
 
@@ -93,18 +132,14 @@ class Context:
         self, plant: str, controller: str, trajectory: Trajectory, options: SimOptions | None = None
     ) -> RunLog:
         p = MjcfPlant(self.robot) if plant == "mjcf" else ReducedPlant(self.model)
-        self.say(f"  closed loop: {controller} on the {plant} plant")
-        return simulate(p, self.controller(controller), trajectory, options)
+        kind = trajectory.meta.get("case", trajectory.meta.get("kind", "trajectory"))
+        self.say(f"  closed loop: {controller} on the {plant} plant, {kind}")
+        return simulate(p, self.controller(controller), trajectory, options or self.sim_options)
 
     def folder(self, name: str) -> Path:
         d = self.out / name
         d.mkdir(parents=True, exist_ok=True)
         return d
-
-
-def rms_norm(e: FloatArray) -> float:
-    """RMS of the Euclidean norm of e (n, 3): sqrt(mean ||e_k||^2)."""
-    return float(np.sqrt(np.mean(np.sum(np.asarray(e) ** 2, axis=1))))
 
 
 def nrms(meas: FloatArray, ref: FloatArray) -> FloatArray:
@@ -115,11 +150,20 @@ def nrms(meas: FloatArray, ref: FloatArray) -> FloatArray:
     return np.asarray(d / np.maximum(s, 1e-12))
 
 
-def save_figure(fig: Any, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
+def save_figure(fig: Any, path: Path, *, pdf: bool = False) -> Path:
+    """Write ``path`` (PNG) and, with ``pdf``, the same figure beside it as PDF; atomically."""
+    outs = [("png", path)] + ([("pdf", path.with_suffix(".pdf"))] if pdf else [])
+    for fmt, p in outs:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=120)
+        data = buf.getvalue()
+
+        def write(f: IO[bytes], data: bytes = data) -> None:
+            f.write(data)
+
+        atomic_write(p, write)
     plt.close(fig)
-    return atomic_write(path, lambda f: f.write(buf.getvalue()))
+    return path
 
 
 def _jsonable(x: Any) -> Any:

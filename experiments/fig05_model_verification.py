@@ -36,7 +36,7 @@ def run(ctx: Context) -> dict[str, Any]:
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Fig. 5: TCP accelerations under PD control, sim vs meas")
     fig.tight_layout()
-    png = save_figure(fig, folder / f"{NAME}.png")
+    png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     rrd = write_rrd(
         folder / f"{NAME}.rrd",
         {"meas": (meas, ctx.robot), "sim": (sim, None)},
@@ -53,7 +53,7 @@ def run(ctx: Context) -> dict[str, Any]:
             "meas": abs(meas["a2"] - meas["a2"][0]).max(axis=0),
         },
         "realtime_factor_mjcf": meas.meta["realtime_factor"],
-        "files": {"png": Path(png).name, "rrd": Path(rrd).name},
+        "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
     }
     write_summary(folder, summary)
     return summary

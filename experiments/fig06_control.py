@@ -2,10 +2,10 @@
 feed-forward + the feedback of eq. (17) with the eq.-(20) accelerometer estimate) on the MJCF
 robot, along the degree-9 line, T = 1.05 s: TCP accelerations 3a_2 against the desired ones.
 
-Summary: ``rms_tcp_acc_error`` (RMS of |a2 - a2_des| over the motion) and
-``residual_vibration`` (RMS of |a2 - a2_des| over the hold phase after the motion), each
-``{"pd", "ac"}`` in m/s^2; and the RMS error of the eq.-(20) estimate against the true gear
-spring torque per axis.
+Summary: ``rms_tcp_acc_error`` and ``residual_vibration`` (:mod:`flexsim.metrics`: RMS of
+|a2 - a2_des| over the motion, its peak in the first 0.5 s of the hold), each ``{"pd", "ac"}``
+in m/s^2; and the RMS error of the eq.-(20) estimate against the true gear spring torque per
+axis.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from experiments.common import Context, rms_norm, save_figure, write_summary
+from experiments.common import Context, save_figure, write_summary
+from flexsim.metrics import residual_vibration, rms_tcp_acc_error, tcp_acc_error
 from flexsim.rerun_log import write_rrd
 
 NAME = "fig06_control"
@@ -30,10 +31,9 @@ def run(ctx: Context) -> dict[str, Any]:
     acc = np.gradient(np.gradient(tcp, traj.t, axis=0), traj.t, axis=0)
     err, resid, q_err, peak = {}, {}, {}, {}
     for name, r in runs.items():
-        e = r["a2"] - r["a2_des"]
-        err[name] = rms_norm(e[r.phase("motion")])
-        resid[name] = rms_norm(e[r.phase("hold")])
-        peak[name] = float(np.max(np.linalg.norm(e, axis=1)))
+        err[name] = rms_tcp_acc_error(r)
+        resid[name] = residual_vibration(r)
+        peak[name] = float(np.max(np.linalg.norm(tcp_acc_error(r), axis=1)))
         dq = (r["Q_A_est"] - r["Q_A_true"])[~r.phase("settle")]
         q_err[name] = np.sqrt(np.mean(dq**2, axis=0))
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
@@ -53,7 +53,7 @@ def run(ctx: Context) -> dict[str, Any]:
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Fig. 6: TCP accelerations, PD vs acceleration control (AC), MJCF robot")
     fig.tight_layout()
-    png = save_figure(fig, folder / f"{NAME}.png")
+    png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     rrd = write_rrd(
         folder / f"{NAME}.rrd",
         {"ac": (runs["ac"], ctx.robot), "pd": (runs["pd"], ctx.robot)},
@@ -81,7 +81,7 @@ def run(ctx: Context) -> dict[str, Any]:
         "sensor_delay_s": ref.meta["sensor_delay_s"],
         "gains": ref.meta["controller"]["gains"],
         "realtime_factor": {k: r.meta["realtime_factor"] for k, r in runs.items()},
-        "files": {"png": Path(png).name, "rrd": Path(rrd).name},
+        "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
     }
     write_summary(folder, summary)
     return summary

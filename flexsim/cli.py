@@ -110,31 +110,56 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
-PAPER_TIMES = {"pctom": 0.797, "ptptom": 0.648}  # s, paper section "Results", with elastic bounds
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from experiments.common import Context
+    from experiments.reproduce import reproduce
+
+    ctx = Context(args.out, args.params, quick=args.quick, use_cache=not args.no_cache,
+                  progress=lambda m: print(m, file=sys.stderr, flush=True))  # fmt: skip
+    summary = reproduce(ctx)
+    print((args.out / "summary.md").read_text())
+    del summary
+    return 0
+
+
+def _cmd_mismatch(args: argparse.Namespace) -> int:
+    from experiments.mismatch import StudyConfig, run_study, study_trajectories
+    from experiments.mismatch_report import report
+    from flexsim.sampling import load_spec
+    from planners.cases import CASES
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    cases = tuple(args.cases.split(",")) if args.cases else CASES
+    config = StudyConfig(
+        samples=args.samples, seed=args.seed, spec=load_spec(args.spec), cases=cases,
+        grid=50 if args.quick else 200,
+        params_path=str(args.params) if args.params is not None else None,
+    )  # fmt: skip
+    folder = args.out / "mismatch"
+    run_study(config, folder, workers=args.workers, scheduler=args.scheduler, progress=say)
+    summary = report(config, folder, study_trajectories(config))
+    say(f"wrote {folder / 'summary.md'}")
+    print((folder / "summary.md").read_text())
+    del summary
+    return 0
 
 
 def _plan(kind: str, elastic: bool, grid: int, params_path: Path | None,
           progress: bool) -> object:  # fmt: skip
     from flexsim.params import load_params
-    from flexsim.path import Path as FlexPath
     from flexsim.reduced import build_reduced_model
-    from planners.pctom import plan_pctom
-    from planners.ptptom import plan_ptptom
+    from planners.cases import Case, plan_case
     from planners.timeopt import PlannerOptions
 
-    params = load_params(params_path)
-    model = build_reduced_model(params)
-    options = PlannerOptions(N=grid, elastic_limits=elastic)
+    model = build_reduced_model(load_params(params_path))
 
     def say(msg: str) -> None:
         if progress:
             print(msg, file=sys.stderr, flush=True)
 
-    if kind == "pctom":
-        return plan_pctom(model, FlexPath.from_params(params), options, progress=say)
-    kin = model.kinematics
-    return plan_ptptom(model, kin.ik(params.path.start), kin.ik(params.path.end), options,
-                       progress=say)  # fmt: skip
+    return plan_case(model, Case(kind, elastic), PlannerOptions(N=grid), progress=say)
 
 
 def _cmd_plan_timeopt(args: argparse.Namespace) -> int:
@@ -156,9 +181,11 @@ def _cmd_plan_table(args: argparse.Namespace) -> int:
             res = _plan(kind, elastic, args.grid, args.params, not args.json)
             rows[f"{kind}_{'elastic' if elastic else 'none'}"] = res.summary()  # type: ignore[attr-defined]
     ours = rows["pctom_elastic"]["t_e"], rows["ptptom_elastic"]["t_e"]
+    from planners.cases import PAPER
+
     table = {
         "cases": rows,
-        "paper": {"pctom_elastic": 0.797, "ptptom_elastic": 0.648, "improvement_pct": 18.7},
+        "paper": PAPER,
         "improvement_pct": 100.0 * (ours[0] - ours[1]) / ours[0],
     }
     if args.json:
@@ -392,6 +419,42 @@ def _parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--payload", type=float, default=None, help="payload at the TCP [kg]")
     sim.set_defaults(func=_cmd_simulate)
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="plan the four cases, run figs. 5-17, write summary.md / summary.json",
+    )
+    rep.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse planning grid (N = 50) and short holds: a smoke run of a minute or two",
+    )
+    rep.add_argument("--out", type=Path, default=Path("results"), help="output root (results)")
+    rep.add_argument(
+        "--no-cache", action="store_true", help="plan again instead of using cached trajectories"
+    )
+    rep.set_defaults(func=_cmd_reproduce)
+
+    mm = sub.add_parser(
+        "mismatch",
+        help="Monte Carlo over the real robot's parameters: plans and controller nominal",
+    )
+    mm.add_argument("--samples", type=int, default=20, help="number of samples (default 20)")
+    mm.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    mm.add_argument("--spec", type=Path, default=None,
+                    help="uncertainty spec (TOML, default models/mismatch.toml)")  # fmt: skip
+    where = mm.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core)")  # fmt: skip
+    where.add_argument("--scheduler", default=None,
+                       help="Dask scheduler address, e.g. tcp://host:8786")  # fmt: skip
+    mm.add_argument("--cases", default=None,
+                    help="comma-separated subset of pctom_elastic,pctom_none,ptptom_elastic,"
+                         "ptptom_none (default all)")  # fmt: skip
+    mm.add_argument("--quick", action="store_true", help="plans on N = 50 (default 200)")
+    mm.add_argument("--out", type=Path, default=Path("results"),
+                    help="output root; the study goes to OUT/mismatch")  # fmt: skip
+    mm.set_defaults(func=_cmd_mismatch)
 
     exp = sub.add_parser("experiment", help="run one paper experiment (figure, .rrd, summary)")
     exp.add_argument("name", help=f"one of: {', '.join(EXPERIMENTS)}")

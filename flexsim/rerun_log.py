@@ -31,7 +31,7 @@ from flexsim.kinematics import Kinematics
 from flexsim.mjcf import Robot
 from flexsim.runlog import RunLog
 
-__all__ = ["blueprint", "log_run", "new_recording", "write_rrd"]
+__all__ = ["blueprint", "log_run", "new_recording", "write_rrd", "write_scene_rrd"]
 
 AXES = ("x", "y", "z")
 JOINTS = ("axis1", "axis2", "axis3")
@@ -56,47 +56,88 @@ def _series(
     )
 
 
-def _log_geoms(
-    rec: rr.RecordingStream, label: str, run: RunLog, robot: Robot, frames: NDArray[np.int_]
-) -> None:
+def _geom_archetype(m: mujoco.MjModel, g: int) -> object | None:
+    """The rerun archetype of MJCF geom ``g`` (box, cylinder or sphere) in its own frame."""
+    size = m.geom_size[g]
+    color = [int(255 * c) for c in m.geom_rgba[g]]
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid")
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color])
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color])
+    return None
+
+
+def _geom_poses(robot: Robot, qpos: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """(n, ngeom, 3) positions and (n, ngeom, 3, 3) orientations of every geom for each qpos."""
     m = robot.model
     d = mujoco.MjData(m)
-    qpos = run.qpos
-    assert qpos is not None
-    pos = np.zeros((len(frames), m.ngeom, 3))
-    mat = np.zeros((len(frames), m.ngeom, 3, 3))
-    for j, k in enumerate(frames):
-        d.qpos[:] = qpos[k]
+    pos = np.zeros((len(qpos), m.ngeom, 3))
+    mat = np.zeros((len(qpos), m.ngeom, 3, 3))
+    for j, q in enumerate(qpos):
+        d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         pos[j] = d.geom_xpos
         mat[j] = d.geom_xmat.reshape(-1, 3, 3)
-    tcol = rr.TimeColumn(TIMELINE, duration=run.t[frames])
+    return pos, mat
+
+
+def _moving_geoms(m: mujoco.MjModel) -> list[tuple[int, object]]:
+    """(geom id, archetype) of every drawable geom that moves (the floor and pedestal don't)."""
+    out = []
     for g in range(m.ngeom):
-        body = int(m.geom_bodyid[g])
-        if body == 0:
-            continue  # the floor and the pedestal stay where they are drawn below
+        arch = _geom_archetype(m, g) if int(m.geom_bodyid[g]) != 0 else None
+        if arch is not None:
+            out.append((g, arch))
+    return out
+
+
+def _log_geoms(
+    rec: rr.RecordingStream, label: str, run: RunLog, robot: Robot, frames: NDArray[np.int_]
+) -> None:
+    assert run.qpos is not None
+    pos, mat = _geom_poses(robot, run.qpos[frames])
+    tcol = rr.TimeColumn(TIMELINE, duration=run.t[frames])
+    for g, arch in _moving_geoms(robot.model):
         path = f"world/{label}/robot/geom_{g}"
-        size, rgba = m.geom_size[g], m.geom_rgba[g]
-        color = [int(255 * c) for c in rgba]
-        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-            rec.log(
-                path, rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid"), static=True
-            )
-        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            rec.log(
-                path,
-                rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color]),
-                static=True,
-            )
-        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
-            rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color]), static=True)
-        else:
-            continue
+        rec.log(path, arch, static=True)  # type: ignore[arg-type]
         rec.send_columns(
             path,
             indexes=[tcol],
             columns=rr.Transform3D.columns(translation=pos[:, g], mat3x3=mat[:, g]),
         )
+
+
+def _save(rec: rr.RecordingStream, mem: object, path: str | os.PathLike[str]) -> Path:
+    """Flush ``rec`` and write what its memory sink holds to ``path`` atomically."""
+    rec.flush()
+    data = mem.drain_as_bytes()  # type: ignore[attr-defined]
+    return atomic_write(Path(path), lambda f: f.write(data))
+
+
+def write_scene_rrd(
+    path: str | os.PathLike[str],
+    robot: Robot,
+    poses: Mapping[str, NDArray[np.float64]],
+    path_points: NDArray[np.float64],
+    *,
+    name: str = "flexsim",
+) -> Path:
+    """A static scene: the desired path and the MJCF robot at each named pose (label -> qpos),
+    e.g. the start and the end of a motion (fig. 7)."""
+    rec = new_recording(name)
+    mem = rec.memory_recording()
+    rec.send_blueprint(rrb.Blueprint(rrb.Spatial3DView(origin="world", name="path")))
+    rec.log("world/path", rr.LineStrips3D([path_points], radii=0.006, colors=[[40, 180, 40]]),
+            static=True)  # fmt: skip
+    pos, mat = _geom_poses(robot, np.stack(list(poses.values())))
+    for j, label in enumerate(poses):
+        for g, arch in _moving_geoms(robot.model):
+            p = f"world/{label}/robot/geom_{g}"
+            rec.log(p, arch, static=True)  # type: ignore[arg-type]
+            rec.log(p, rr.Transform3D(translation=pos[j, g], mat3x3=mat[j, g]), static=True)
+    return _save(rec, mem, path)
 
 
 def _log_skeleton(
@@ -202,6 +243,4 @@ def write_rrd(
     rec.send_blueprint(blueprint())
     for j, (label, (run, robot)) in enumerate(runs.items()):
         log_run(rec, label, run, robot=robot, kinematics=kinematics, desired=j == 0)
-    rec.flush()
-    data = mem.drain_as_bytes()
-    return atomic_write(Path(path), lambda f: f.write(data))
+    return _save(rec, mem, path)

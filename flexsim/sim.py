@@ -402,6 +402,7 @@ def simulate(
         ValueError: a trajectory that does not start and end at rest, or a bad option.
         SimulationUnstableError: the plant diverged (names the time window and the joint).
     """
+    call0 = time.perf_counter()
     opt = options or SimOptions()
     T = plant.cycle
     delay = law.model.params.sensors.sensor_delay if opt.sensor_delay is None else opt.sensor_delay
@@ -460,7 +461,7 @@ def simulate(
         if k % CHECK_EVERY == CHECK_EVERY - 1:
             plant.check(k + 1)
     plant.check(n)
-    wall = time.perf_counter() - wall0
+    loop = time.perf_counter() - wall0
     U, QE, DQE = L[:, 0:3], L[:, 3:6], L[:, 6:9]
 
     out = plant.results(t)
@@ -491,8 +492,11 @@ def simulate(
         "noise": asdict(opt.noise),
         "settle_s": n_settle * T,
         "hold_s": n_hold * T,
-        "wall_s": wall,
+        # the whole call (references, equilibrium start, loop, results) and the loop alone
+        "wall_s": (wall := time.perf_counter() - call0),
         "realtime_factor": n * T / wall,
+        "loop_s": loop,
+        "loop_realtime_factor": n * T / loop,
     }
     log.info(
         "%s on %s: %.2f s simulated in %.2f s (%.1fx real time)",

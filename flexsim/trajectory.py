@@ -10,7 +10,9 @@ at any time), so :func:`sample_trajectory` samples them exactly at any rate.
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,10 +99,10 @@ class Trajectory:
         """z = q_A,d and its derivatives 1..4 at times t (n,), shape (5, n, 3).
 
         Samples are used as they are where t hits the sample times (the usual case: both on the
-        400 us cycle); between samples each interval is the degree-9 Hermite polynomial through
-        the five derivatives at both ends (``scipy.interpolate.BPoly.from_derivatives``), exact
-        where the trajectory is a polynomial of degree <= 9 there and O(h^10) elsewhere. Before
-        the start and after the end the trajectory holds its end points at rest.
+        400 us cycle); between samples each derivative is interpolated from itself and the
+        higher ones at both ends of its interval (:func:`hermite_ladder`: the value by the
+        degree-9 Hermite polynomial, the snap linearly). Before the start and after the end the
+        trajectory holds its end points at rest.
 
         Raises:
             ValueError: if the trajectory does not start and end at rest (|dq_A|, |ddq_A| >
@@ -129,12 +131,7 @@ class Trajectory:
         sub = np.empty((5, len(ti), 3))
         sub[:, hit] = zs[:, near[hit]]
         if not np.all(hit):
-            from scipy.interpolate import BPoly
-
-            for c in range(3):
-                bp = BPoly.from_derivatives(self.t, zs[:, :, c].T)
-                for k in range(5):
-                    sub[k, ~hit, c] = bp(ti[~hit], nu=k) if k else bp(ti[~hit])
+            sub[:, ~hit] = hermite_ladder(self.t, zs, ti[~hit])
         out[:, inside] = sub
         return out
 
@@ -193,6 +190,42 @@ def _validate(arrays: dict[str, Any], where: str) -> None:
     for k, v in arrays.items():
         if v is not None and not np.all(np.isfinite(v)):
             raise TrajectoryFileError(f"{where}: '{k}' contains NaN or inf")
+
+
+@functools.cache
+def _hermite_matrix(m: int) -> FloatArray:
+    """(2m, 2m) map from scaled end data (h^i y^(i), i < m, at tau = 0, then at tau = 1) to the
+    monomial coefficients in tau of the degree-(2m - 1) Hermite polynomial."""
+    A = np.zeros((2 * m, 2 * m))
+    for i in range(m):
+        A[i, i] = math.factorial(i)  # d^i tau^p / dtau^i at tau = 0: only p = i survives
+        for p in range(i, 2 * m):
+            A[m + i, p] = math.factorial(p) / math.factorial(p - i)  # at tau = 1
+    return np.asarray(np.linalg.inv(A))
+
+
+def hermite_ladder(t: FloatArray, z: FloatArray, tq: FloatArray) -> FloatArray:
+    """Interpolate samples ``z`` (5, n, d) (value and derivatives 1..4 at the times ``t``) at
+    ``tq`` (m,) inside [t_0, t_n-1]; returns (5, m, d).
+
+    Derivative j is the Hermite polynomial of degree 9 - 2j through derivatives j..4 at both
+    ends of its interval: the value is the degree-9 Hermite interpolant, the fourth derivative
+    is linear. Differentiating the degree-9 interpolant instead (``BPoly.from_derivatives``
+    with ``nu = 4``) divides the values' rounding error by h^4: at h = 0.4 ms that cost 4.5 %
+    of the snap on the fig.-6 line (130 of 2,890 rad/s^4), against 1e-4 % here. Exact where
+    z is a polynomial of degree <= 5 (every derivative), and the value where it is <= 9.
+    """
+    k = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 2)
+    h = (t[k + 1] - t[k])[:, None]
+    tau = (tq - t[k])[:, None] / h
+    out = np.empty((5, len(tq), z.shape[2]))
+    for j in range(5):
+        m = 5 - j
+        hp = h ** np.arange(m)[:, None, None]  # (m, q, 1)
+        ends = np.concatenate([z[j : j + m, k] * hp, z[j : j + m, k + 1] * hp])  # (2m, q, d)
+        coef = np.einsum("pr,rqd->pqd", _hermite_matrix(m), ends)
+        out[j] = np.einsum("qp,pqd->qd", tau ** np.arange(2 * m), coef)
+    return out
 
 
 def read_npz(p: Path, what: str, error: type[ValueError]) -> dict[str, Any]:

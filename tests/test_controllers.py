@@ -30,6 +30,17 @@ def test_derivative_filter_differentiates_with_the_stated_delay() -> None:
     np.testing.assert_allclose(f.apply(np.full(100, 37.0)), 0.0, atol=1e-9)
 
 
+def test_offline_filter_equals_the_state_space_recursion_the_controller_runs() -> None:
+    f = derivative_filter(4e-4)
+    u = np.cumsum(np.random.default_rng(0).normal(size=(400, 2)), axis=0)
+    y = f.apply(u)
+    for c in range(2):
+        x = f.steady_state(u[0, c])
+        for k in range(len(u)):
+            assert y[k, c] == pytest.approx(f.C @ x + f.D * u[k, c], abs=1e-9 * (1 + abs(y[k, c])))
+            x = f.A @ x + f.B * u[k, c]
+
+
 def test_derivative_filter_rejects_bad_cutoff() -> None:
     with pytest.raises(ValueError, match=r"cutoff_hz must be in \(0, 1250\) Hz .* got 2000"):
         derivative_filter(4e-4, cutoff_hz=2000.0)

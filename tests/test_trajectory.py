@@ -107,3 +107,19 @@ def test_atomic_write_leaves_no_partial_file(tmp_path: FsPath) -> None:
         atomic_write(target, boom)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.npz"]
+
+
+def test_interpolation_between_samples_is_accurate_to_the_snap(
+    model: ReducedModel, line: Path
+) -> None:
+    """Midway between the 0.4 ms samples of the fig.-6 line, every derivative agrees with the
+    exactly sampled trajectory (BPoly's degree-9 interpolant, differentiated, was 4.5 % off in
+    the snap from rounding)."""
+    coarse = polynomial_trajectory(model, line, 1.05)
+    fine = polynomial_trajectory(model, line, 1.05, dt=2e-4)
+    n = len(coarse.t) - 1
+    got = coarse.flat_output_at(fine.t[1 : 2 * n : 2])
+    truth = fine.z[:, 1 : 2 * n : 2]
+    for k in range(5):
+        scale = np.max(np.abs(truth[k]))
+        assert np.max(np.abs(got[k] - truth[k])) < 1e-5 * scale, k

@@ -1,0 +1,184 @@
+"""The three kinds of figure the paper draws for a planned case (figs. 8-17), each from the
+case's closed-loop run (AC on the MJCF robot, :meth:`Context.case_run`):
+
+* :func:`acceleration_figure` (figs. 8-11): accelerations at the third joint 2a1 and at the TCP
+  3a2 (sensor frames), measured against desired, per axis;
+* :func:`torque_figure` (figs. 12-15): Q_A and dQ_A per axis: desired (eq. 18 along the plan),
+  estimated from the IMUs (eq. 20, dQ_A through the derivative filter) and the true gear spring
+  torque of the real robot (and its rate), with the bounds drawn;
+* :func:`stress_figure` (figs. 16/17): bending stresses sigma_b,1..3 of eq. (34) against
+  sigma_max (35), from the accelerometer-based Q_A (as the paper computes them) and from the
+  beams' own first-hinge moments (the strain-gauge comparison the paper wished for).
+
+Each writes ``<name>.png`` and ``.pdf``, ``<name>.rrd`` and ``summary.json`` in its folder and
+returns the summary (the case's metrics of :mod:`flexsim.metrics` plus the figure's own).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from experiments.common import Context, save_figure, write_summary
+from flexsim.metrics import case_metrics, dQ_A_true, sigma_b_est
+from flexsim.rerun_log import write_rrd
+from flexsim.runlog import RunLog
+from planners.cases import Case
+
+__all__ = ["acceleration_figure", "case_title", "stress_figure", "torque_figure"]
+
+AXES = ("x", "y", "z")
+MPA = 1e-6  # Pa -> N/mm^2
+
+
+def case_title(case: str) -> str:
+    c = Case.parse(case)
+    return f"{c.kind.upper()} {'with' if c.elastic_limits else 'without'} additional constraints"
+
+
+def _finish(
+    ctx: Context, name: str, case: str, figure: int, fig: Any, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """Save the figure and the recording, write and return the summary."""
+    folder = ctx.folder(name)
+    run = ctx.case_run(case)
+    traj = ctx.trajectory(case)
+    png = save_figure(fig, folder / f"{name}.png", pdf=True)
+    rrd = write_rrd(
+        folder / f"{name}.rrd", {case: (run, ctx.robot)}, kinematics=ctx.model.kinematics,
+        name=name,
+    )  # fmt: skip
+    planner = {k: traj.meta.get(k) for k in ("kind", "N", "iterations", "violations_pct")}
+    summary = {
+        "experiment": name,
+        "figure": figure,
+        "case": case,
+        "title": case_title(case),
+        "t_e": traj.duration,
+        "planner": planner,
+        **case_metrics(run, ctx.params),
+        **extra,
+        "units": {
+            "t_e": "s",
+            "rms_tcp_acc_error": "m/s^2",
+            "residual_vibration": "m/s^2",
+            "max_abs_Q_A": "N m",
+            "max_abs_dQ_A": "N m/s",
+            "max_sigma_b_ratio": "1",
+        },
+        "files": {"png": Path(png).name, "pdf": f"{name}.pdf", "rrd": Path(rrd).name},
+    }
+    write_summary(folder, summary)
+    return summary
+
+
+def _rms(x: np.ndarray, mask: np.ndarray) -> list[float]:
+    return [float(v) for v in np.sqrt(np.mean(x[mask] ** 2, axis=0))]
+
+
+def acceleration_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, Any]:
+    """Figs. 8-11: 2a1 and 3a2, measured vs desired, per axis."""
+    run = ctx.case_run(case)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for col, (sensor, label) in enumerate((("a1", "{}_{{{}}}"), ("a2", "{}_{{{},2}}"))):
+        for i, ax in enumerate(axes[:, col]):
+            ax.plot(run.t, run[f"{sensor}_des"][:, i], "k", lw=1, label="desired")
+            ax.plot(run.t, run[sensor][:, i], lw=0.9, label="measured")
+            ax.axvspan(0.0, run.duration, color="0.9", zorder=0)
+            ax.set_ylabel(f"${label.format('a', AXES[i])}$ [m/s$^2$]")
+            ax.grid(alpha=0.3)
+        axes[0, col].set_title(
+            "third joint ${}_2\\mathbf{a}_1$" if sensor == "a1" else "TCP ${}_3\\mathbf{a}_2$"
+        )
+        axes[-1, col].set_xlabel("t [s]")
+    axes[0, 1].legend(loc="upper right", fontsize=8)
+    m = case_metrics(run, ctx.params)
+    fig.suptitle(
+        f"Fig. {figure}: accelerations, {case_title(case)} (t_e = {run.duration:.3f} s); "
+        f"TCP RMS error {m['rms_tcp_acc_error']:.2f}, residual vibration "
+        f"{m['residual_vibration']:.2f} m/s$^2$",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    motion = run.phase("motion")
+    extra = {
+        "rms_a1_error_per_axis": _rms(run["a1"] - run["a1_des"], motion),
+        "rms_a2_error_per_axis": _rms(run["a2"] - run["a2_des"], motion),
+    }
+    return _finish(ctx, name, case, figure, fig, extra)
+
+
+def torque_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, Any]:
+    """Figs. 12-15: Q_A and dQ_A per axis, desired / estimated / true, with the bounds."""
+    run = ctx.case_run(case)
+    lim = ctx.params.limits
+    dtrue = dQ_A_true(run)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    series = (
+        ("Q_{{A{}}}", "N m", run["Q_A_des"], run["Q_A_est"], run["Q_A_true"], lim.Q_A),
+        ("\\dot{{Q}}_{{A{}}}", "N m/s", run["dQ_A_des"], run["dQ_A_est"], dtrue, lim.dQ_A),
+    )
+    for col, (sym, unit, des, est, true, bound) in enumerate(series):
+        for i, ax in enumerate(axes[:, col]):
+            ax.plot(run.t, true[:, i], color="0.6", lw=0.6, label="true (gear spring)")
+            ax.plot(run.t, est[:, i], lw=0.9, label="estimated (IMU, eq. 20)")
+            ax.plot(run.t, des[:, i], "k", lw=1, label="desired")
+            for s in (-1, 1):
+                ax.axhline(s * bound[i], color="r", ls="--", lw=0.8)
+            ax.axvspan(0.0, run.duration, color="0.93", zorder=0)
+            ax.set_ylabel(f"${sym.format(i + 1)}$ [{unit}]")
+            ax.grid(alpha=0.3)
+        axes[-1, col].set_xlabel("t [s]")
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)}", fontsize=10)
+    fig.tight_layout()
+    after = ~run.phase("settle")
+    extra = {
+        "bounds": {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist()},
+        "max_abs_Q_A_des": np.max(np.abs(run["Q_A_des"][after]), axis=0).tolist(),
+        "max_abs_dQ_A_des": np.max(np.abs(run["dQ_A_des"][after]), axis=0).tolist(),
+        "rms_Q_A_estimate_error": _rms(run["Q_A_est"] - run["Q_A_true"], after),
+        "time_above_Q_A_bound_s": _time_above(run, run["Q_A_true"], lim.Q_A),
+        "time_above_dQ_A_bound_s": _time_above(run, dtrue, lim.dQ_A),
+    }
+    return _finish(ctx, name, case, figure, fig, extra)
+
+
+def _time_above(run: RunLog, x: np.ndarray, bound: np.ndarray) -> list[float]:
+    dt = float(run.t[1] - run.t[0])
+    return [float(v) * dt for v in np.sum(np.abs(x) > bound, axis=0)]
+
+
+def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, Any]:
+    """Figs. 16/17: sigma_b,1..3 (eq. 34) from the IMU estimate and from the beam moments."""
+    run = ctx.case_run(case)
+    smax = ctx.params.tube.sigma_max
+    est = sigma_b_est(run, ctx.params)
+    gauge = run["sigma_b"]
+    where = ("beam 1, out of plane", "beam 1, in plane", "beam 2, in plane")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(run.t, gauge[:, i] * MPA, color="0.5", lw=0.8, label="beam moment (strain gauge)")
+        ax.plot(run.t, est[:, i] * MPA, lw=1, label="from IMUs, eq. (20), (34)")
+        for s in (-1, 1):
+            ax.axhline(s * smax * MPA, color="r", ls="--", lw=0.9,
+                       label="$\\pm\\sigma_{max}$" if s > 0 else None)  # fmt: skip
+        ax.axvspan(0.0, run.duration, color="0.93", zorder=0)
+        ax.set_ylabel(f"$\\sigma_{{b,{i + 1}}}$ [N/mm$^2$]")
+        ax.set_title(where[i], fontsize=8, loc="left")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}", fontsize=10)
+    fig.tight_layout()
+    after = ~run.phase("settle")
+    extra = {
+        "sigma_max_N_mm2": smax * MPA,
+        "max_abs_sigma_b_N_mm2": (np.max(np.abs(gauge[after]), axis=0) * MPA).tolist(),
+        "max_abs_sigma_b_est_N_mm2": (np.max(np.abs(est[after]), axis=0) * MPA).tolist(),
+        "rms_est_minus_gauge_N_mm2": [v * MPA for v in _rms(est - gauge, after)],
+    }
+    return _finish(ctx, name, case, figure, fig, extra)

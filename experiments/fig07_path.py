@@ -1,0 +1,74 @@
+"""Figure 7: the straight line in space (eq. 32) with the robot at its start and end.
+
+matplotlib 3D: the line, the link skeleton (shoulder, elbow, TCP) and axis 1 at sigma = 0 and 1 and
+the IMU positions; rerun: the MJCF robot's geometry at both poses (undeformed) and the line.
+Summary: end points, length, the link angles at both ends (analytic IK, elbow up) and how much
+of the reach the path uses.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import mujoco
+import numpy as np
+
+from experiments.common import Context, save_figure, write_summary
+from flexsim.rerun_log import write_scene_rrd
+
+NAME = "fig07_path"
+
+
+def run(ctx: Context) -> dict[str, Any]:
+    folder = ctx.folder(NAME)
+    kin = ctx.model.kinematics
+    sigma = np.linspace(0.0, 1.0, 201)
+    pts = ctx.path.points(sigma)
+    q = kin.ik(pts)
+    elbow, tcp = kin.fk(q)
+    dist = np.linalg.norm(tcp - kin.shoulder, axis=1)
+    r_min, r_max = kin.reach
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*pts.T, "g", lw=2, label="path r($\\sigma$), eq. (32)")
+    s0 = kin.shoulder
+    ax.plot([s0[0]] * 2, [s0[1]] * 2, [s0[2] - 1.0, s0[2] + 0.5], "k:", lw=1, label="axis 1")
+    for k, (label, style) in zip((0, -1), (("start", "b"), ("end", "m")), strict=True):
+        chain = np.stack([s0, elbow[k], tcp[k]])
+        ax.plot(*chain.T, f"{style}-o", lw=3, ms=4, label=f"robot at {label}")
+        ax.scatter(*elbow[k], color="k", marker="s", s=25)
+        ax.scatter(*tcp[k], color="k", marker="^", s=30)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_box_aspect((1, 1, 1))
+    lim = 1.6
+    ax.set_xlim(-0.2, lim)
+    ax.set_ylim(-lim / 2 - 0.2, lim / 2 + 0.2)
+    ax.set_zlim(-1.0, 1.0)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)")
+    png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
+    robot = ctx.robot
+    data = mujoco.MjData(robot.model)
+    poses = {}
+    for label, qk in (("start", q[0]), ("end", q[-1])):
+        robot.set_pose(data, qk)
+        poses[label] = data.qpos.copy()
+    rrd = write_scene_rrd(folder / f"{NAME}.rrd", robot, poses, pts, name=NAME)
+    summary = {
+        "experiment": NAME,
+        "figure": 7,
+        "start_m": pts[0].tolist(),
+        "end_m": pts[-1].tolist(),
+        "length_m": float(np.linalg.norm(pts[-1] - pts[0])),
+        "q_A_start_rad": q[0].tolist(),
+        "q_A_end_rad": q[-1].tolist(),
+        "shoulder_distance_m": {"min": float(dist.min()), "max": float(dist.max())},
+        "reach_m": {"min": r_min, "max": r_max},
+        "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
+    }
+    write_summary(folder, summary)
+    return summary

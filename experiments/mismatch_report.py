@@ -1,0 +1,191 @@
+"""What a mismatch study says: distributions of each metric with vs without the elastic bounds,
+a sensitivity ranking of the parameters (Spearman rank correlation), the worst case replayed as
+a rerun recording, ``summary.json`` and ``summary.md``.
+
+The headline answer (``robustness``): for each planner, the 95th percentile of the residual
+vibration and of sigma_b / sigma_max over the samples, with against without the elastic bounds,
+and the share of samples whose true bending stress exceeds sigma_max.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+from scipy.stats import spearmanr
+
+from experiments.common import save_figure, write_summary
+from experiments.mismatch import METRICS, SampleTask, StudyConfig, run_case
+from experiments.study_table import read_rows
+from flexsim.atomic import atomic_write_text
+from flexsim.rerun_log import write_rrd
+from flexsim.trajectory import Trajectory
+
+__all__ = ["analyse", "report"]
+
+#: metrics drawn and ranked, with their units
+SHOWN = {
+    "residual_vibration": "m/s^2",
+    "rms_tcp_acc_error": "m/s^2",
+    "max_sigma_b_ratio": "1",
+    "max_abs_dQ_A": "N m/s",
+    "max_abs_Q_A": "N m",
+    "max_tcp_error": "m",
+}
+
+
+def _columns(rows: list[dict[str, str]], case: str, names: list[str]) -> dict[str, np.ndarray]:
+    sel = [r for r in rows if r["case"] == case and not r["error"]]
+    return {n: np.array([float(r[n]) for r in sel]) for n in names}
+
+
+def _quantiles(x: np.ndarray) -> dict[str, float]:
+    if x.size == 0:
+        return {"n": 0}
+    return {"n": int(x.size), "p50": float(np.percentile(x, 50)),
+            "p95": float(np.percentile(x, 95)), "max": float(np.max(x)),
+            "mean": float(np.mean(x))}  # fmt: skip
+
+
+def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
+    """Quantiles per case and metric, robustness with vs without, sensitivity ranking."""
+    pnames = [p.name for p in config.spec]
+    cols = {c: _columns(rows, c, pnames + list(METRICS)) for c in config.cases}
+    stats = {c: {m: _quantiles(cols[c][m]) for m in METRICS} for c in config.cases}
+    failed = {c: sum(1 for r in rows if r["case"] == c and r["error"]) for c in config.cases}
+    robustness: dict[str, Any] = {}
+    for kind in ("pctom", "ptptom"):
+        e, n = f"{kind}_elastic", f"{kind}_none"
+        if e not in cols or n not in cols:
+            continue
+        entry: dict[str, Any] = {}
+        for m in ("residual_vibration", "max_sigma_b_ratio", "rms_tcp_acc_error"):
+            pe, pn = stats[e][m].get("p95", math.nan), stats[n][m].get("p95", math.nan)
+            entry[m] = {"p95_with": pe, "p95_without": pn, "ratio_without_over_with": pn / pe}
+        entry["share_sigma_b_above_max"] = {
+            "with": float(np.mean(cols[e]["max_sigma_b_ratio"] > 1.0)),
+            "without": float(np.mean(cols[n]["max_sigma_b_ratio"] > 1.0)),
+        }
+        robustness[kind] = entry
+    sensitivity: dict[str, dict[str, float]] = {}
+    for m in ("residual_vibration", "max_sigma_b_ratio"):
+        rho: dict[str, list[float]] = {p: [] for p in pnames}
+        for c in config.cases:
+            y = cols[c][m]
+            for p in pnames:
+                x = cols[c][p]
+                if y.size >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0:
+                    rho[p].append(float(spearmanr(x, y).statistic))
+        mean = {p: float(np.mean(v)) if v else math.nan for p, v in rho.items()}
+        sensitivity[m] = dict(sorted(mean.items(), key=lambda kv: -abs(np.nan_to_num(kv[1]))))
+    return {"stats": stats, "failed": failed, "robustness": robustness,
+            "sensitivity": sensitivity, "rows": len(rows)}  # fmt: skip
+
+
+def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str, Any]) -> Any:
+    metrics = list(SHOWN)
+    fig, axes = plt.subplots(2, 4, figsize=(15, 7))
+    flat = axes.ravel()
+    for ax, m in zip(flat[: len(metrics)], metrics, strict=True):
+        data = [_columns(rows, c, [m])[m] for c in config.cases]
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(config.cases) + 1),
+                      [c.replace("_", "\n") for c in config.cases], fontsize=7)  # fmt: skip
+        if m == "max_sigma_b_ratio":
+            ax.axhline(1.0, color="r", ls="--", lw=0.8)
+        ax.set_title(f"{m} [{SHOWN[m]}]", fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax, m in zip(flat[len(metrics) :], ("residual_vibration", "max_sigma_b_ratio"),
+                     strict=True):  # fmt: skip
+        s = analysis["sensitivity"][m]
+        names = list(s)
+        ax.barh(names[::-1], [s[n] for n in names][::-1])
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_xlim(-1, 1)
+        ax.set_title(f"rank correlation with {m}", fontsize=9)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(f"Model mismatch: {config.samples} samples (seed {config.seed}), AC on the "
+                 "perturbed MJCF robot, plans and controller nominal")  # fmt: skip
+    fig.tight_layout()
+    return fig
+
+
+def _worst(rows: list[dict[str, str]]) -> dict[str, str] | None:
+    ok = [r for r in rows if not r["error"]]
+    return max(ok, key=lambda r: float(r["residual_vibration"])) if ok else None
+
+
+def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
+    a = summary["analysis"]
+    lines = [
+        "# Model-mismatch study",
+        "",
+        f"{config.samples} samples (Latin hypercube, seed {config.seed}) x {len(config.cases)} "
+        f"cases = {a['rows']} runs; failed runs: {sum(a['failed'].values())}. Plans N = "
+        f"{config.grid}, nominal; the MJCF robot perturbed per sample.",
+        "",
+        "## Robustness: 95th percentile over the samples, with / without the elastic bounds",
+        "",
+        "| planner | residual vibration [m/s^2] | sigma_b / sigma_max | RMS TCP acc. error "
+        "[m/s^2] | share with sigma_b > sigma_max |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for kind, r in a["robustness"].items():
+        rv, sb, rms = r["residual_vibration"], r["max_sigma_b_ratio"], r["rms_tcp_acc_error"]
+        sh = r["share_sigma_b_above_max"]
+        lines.append(
+            f"| {kind.upper()} | {rv['p95_with']:.3f} / {rv['p95_without']:.3f} | "
+            f"{sb['p95_with']:.3f} / {sb['p95_without']:.3f} | {rms['p95_with']:.3f} / "
+            f"{rms['p95_without']:.3f} | {100 * sh['with']:.0f} % / {100 * sh['without']:.0f} % |"
+        )
+    lines += ["", "## Sensitivity (mean Spearman rank correlation over the cases)", ""]
+    for m, s in a["sensitivity"].items():
+        ranked = ", ".join(f"{p} {v:+.2f}" for p, v in s.items())
+        lines.append(f"- {m}: {ranked}")
+    lines += ["", "## Per case (median / 95th percentile)", "",
+              "| case | " + " | ".join(SHOWN) + " |",
+              "| --- |" + " --- |" * len(SHOWN)]  # fmt: skip
+    for c, st in a["stats"].items():
+        cells = [
+            f"{st[m]['p50']:.3g} / {st[m]['p95']:.3g}" if st[m].get("n") else "-" for m in SHOWN
+        ]
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    w, files = summary.get("worst"), summary["files"]
+    if w:
+        rrd = files.get("worst_rrd")
+        lines += ["", f"Worst case (largest residual vibration): sample {w['sample']}, "
+                      f"{w['case']}, {float(w['residual_vibration']):.3f} m/s^2"
+                      + (f", replayed in [{rrd}]({rrd})." if rrd else ".")]  # fmt: skip
+    lines += ["", f"Table: [{files['table']}]({files['table']}), figure: "
+              f"[{files['png']}]({files['png']})."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def report(
+    config: StudyConfig,
+    folder: Path,
+    trajectories: dict[str, Trajectory],
+    *,
+    replay_worst: bool = True,
+) -> dict[str, Any]:
+    """Write ``mismatch.png``, ``worst_case.rrd``, ``summary.json`` and ``summary.md`` from the
+    study table in ``folder``; returns the summary."""
+    rows = read_rows(folder / "table.csv")
+    analysis = analyse(rows, config)
+    png = save_figure(_figure(rows, config, analysis), folder / "mismatch.png")
+    files = {"table": "table.csv", "png": Path(png).name}
+    worst = _worst(rows)
+    if worst is not None and replay_worst:
+        pnames = [p.name for p in config.spec]
+        task = SampleTask(int(worst["sample"]), {p: float(worst[p]) for p in pnames}, config)
+        run, real = run_case(task, trajectories[worst["case"]], record_qpos=True)
+        rrd = write_rrd(folder / "worst_case.rrd", {f"sample{task.index}": (run, real.robot)},
+                        name="mismatch_worst_case")  # fmt: skip
+        files["worst_rrd"] = Path(rrd).name
+    summary = {"config": config.describe(), "analysis": analysis, "worst": worst, "files": files}
+    write_summary(folder, summary)
+    atomic_write_text(folder / "summary.md", _markdown(config, summary))
+    return summary

@@ -1,0 +1,239 @@
+"""``flexsim reproduce``: plan the paper's four cases, run every experiment (figs. 5-17) and write
+``<out>/summary.md`` and ``<out>/summary.json``: paper against ours, the per-case metrics of
+:mod:`flexsim.metrics`, each of the paper's claims checked with numbers, and links to every
+figure and recording.
+
+The plans come from the disk cache when they were made before with the same parameters,
+options and code (:mod:`planners.cases`); every figure is made from this run's closed-loop
+simulations. All files are written atomically, so an interrupted run leaves only complete files
+and running again completes the set.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+from experiments.common import Context, write_summary
+from experiments.registry import MODULES, run_experiment
+from flexsim.atomic import atomic_write_text
+from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
+from planners.cases import CASES, PAPER
+
+__all__ = ["MUCH_SMALLER", "WITHIN", "check_claims", "improvement_pct", "reproduce"]
+
+#: "much smaller vibration": the factor by which a metric must drop to count as a claim met
+MUCH_SMALLER = 2.0
+#: "within its bound" on the real robot: the plan itself may exceed a bound by up to 1 % between
+#: its grid points (issue 5's acceptance), and the true torque is sampled at the 400 us cycle
+WITHIN = 1.02
+#: "roughly the paper's 18.7 %": percentage points of tolerance
+IMPROVEMENT_TOLERANCE = 5.0
+
+
+def _worst(values: list[float], bounds: list[float]) -> tuple[float, int]:
+    r = np.asarray(values) / np.asarray(bounds)
+    i = int(np.argmax(r))
+    return float(r[i]), i
+
+
+def check_claims(
+    cases: dict[str, dict[str, Any]], bounds: dict[str, list[float]]
+) -> list[dict[str, Any]]:
+    """The paper's claims, each ``{"claim", "holds", "evidence"}`` with the numbers.
+
+    ``cases`` maps the four case names to their metrics (:func:`flexsim.metrics.case_metrics`
+    plus ``t_e`` and the planned ``max_abs_Q_A_des`` / ``max_abs_dQ_A_des``); ``bounds`` holds
+    the ``Q_A`` and ``dQ_A`` bounds per axis.
+    """
+    out: list[dict[str, Any]] = []
+    for kind in ("pctom", "ptptom"):
+        e, n = cases[f"{kind}_elastic"], cases[f"{kind}_none"]
+        rv = n["residual_vibration"] / e["residual_vibration"]
+        rms = n["rms_tcp_acc_error"] / e["rms_tcp_acc_error"]
+        where = ""
+        if "residual_vibration_per_axis" in e:
+            per = e["residual_vibration_per_axis"]
+            i = int(np.argmax(per))
+            where = (f"; with the bounds the residual is largest on the TCP sensor's "
+                     f"{'xyz'[i]} axis ({per[i]:.3f} m/s^2; x / y / z "
+                     f"{' / '.join(f'{v:.3f}' for v in per)})")  # fmt: skip
+        out.append({
+            "claim": f"{kind.upper()}: much smaller vibration with the elastic bounds",
+            "holds": bool(rv >= MUCH_SMALLER and rms >= MUCH_SMALLER),
+            "evidence": (
+                f"residual vibration (peak in the {RESIDUAL_WINDOW} s hold) "
+                f"{e['residual_vibration']:.3f} with vs {n['residual_vibration']:.3f} m/s^2 "
+                f"without ({rv:.1f}x); RMS TCP-acceleration error {e['rms_tcp_acc_error']:.3f} "
+                f"vs {n['rms_tcp_acc_error']:.3f} m/s^2 ({rms:.1f}x); 'much' = >= "
+                f"{MUCH_SMALLER:g}x for both{where}"
+            ),
+        })  # fmt: skip
+        for q in ("Q_A", "dQ_A"):
+            we, ie = _worst(e[f"max_abs_{q}"], bounds[q])
+            wn, i_n = _worst(n[f"max_abs_{q}"], bounds[q])
+            wd, _ = _worst(e[f"max_abs_{q}_des"], bounds[q])
+            within = we <= WITHIN
+            why = ""
+            if not within:
+                why = (
+                    f"; the plan keeps it to {100 * wd:.1f} % of the bound, so the excess is the "
+                    "real robot's deviation from the reduced model (vibration and model "
+                    "mismatch the feedback does not remove)"
+                )
+            out.append({
+                "claim": f"{kind.upper()}: |{q}| within its bound with the elastic bounds, "
+                         "above it without",
+                "holds": bool(within and wn > 1.0),
+                "evidence": (
+                    f"true max |{q}| / bound: with {100 * we:.1f} % (axis {ie + 1}), without "
+                    f"{100 * wn:.1f} % (axis {i_n + 1}); 'within' = <= {100 * WITHIN:.0f} %{why}"
+                ),
+            })  # fmt: skip
+    e, n = cases["pctom_elastic"], cases["pctom_none"]
+    out.append({
+        "claim": "PCTOM: sigma_b below sigma_max with the elastic bounds, above without "
+                 "(figs. 16/17)",
+        "holds": bool(e["max_sigma_b_ratio"] < 1.0 < n["max_sigma_b_ratio"]),
+        "evidence": (
+            f"max sigma_b / sigma_max from the beam moments: with {e['max_sigma_b_ratio']:.3f}, "
+            f"without {n['max_sigma_b_ratio']:.3f}; from the IMU-based Q_A (as the paper): "
+            f"with {e['max_sigma_b_ratio_est']:.3f}, without {n['max_sigma_b_ratio_est']:.3f}"
+        ),
+    })  # fmt: skip
+    imp = improvement_pct(cases)
+    out.append({
+        "claim": f"PTPTOM faster than PCTOM by roughly the paper's {PAPER['improvement_pct']} %",
+        "holds": bool(abs(imp - PAPER["improvement_pct"]) <= IMPROVEMENT_TOLERANCE),
+        "evidence": (
+            f"t_e PCTOM {cases['pctom_elastic']['t_e']:.4f} s, PTPTOM "
+            f"{cases['ptptom_elastic']['t_e']:.4f} s: {imp:.1f} % faster (paper "
+            f"{PAPER['pctom_elastic']} / {PAPER['ptptom_elastic']} s, "
+            f"{PAPER['improvement_pct']} %); 'roughly' = within {IMPROVEMENT_TOLERANCE:g} points"
+        ),
+    })  # fmt: skip
+    return out
+
+
+def improvement_pct(cases: dict[str, dict[str, Any]]) -> float:
+    """How much faster PTPTOM is than PCTOM with the elastic bounds [%]."""
+    a, b = cases["pctom_elastic"]["t_e"], cases["ptptom_elastic"]["t_e"]
+    return float(100.0 * (a - b) / a)
+
+
+def _case_table(ctx: Context) -> dict[str, dict[str, Any]]:
+    out = {}
+    for case in CASES:
+        run, traj = ctx.case_run(case), ctx.trajectory(case)
+        after = ~run.phase("settle")
+        out[case] = {
+            "t_e": traj.duration,
+            **case_metrics(run, ctx.params),
+            "max_abs_Q_A_des": np.max(np.abs(run["Q_A_des"][after]), axis=0).tolist(),
+            "max_abs_dQ_A_des": np.max(np.abs(run["dQ_A_des"][after]), axis=0).tolist(),
+            "planner": {k: traj.meta.get(k) for k in ("N", "iterations", "violations_pct")},
+        }
+    return out
+
+
+def _fmt3(v: list[float], fmt: str = ".0f") -> str:
+    return " / ".join(format(x, fmt) for x in v)
+
+
+def _markdown(summary: dict[str, Any]) -> str:
+    c = summary["cases"]
+    pe, pn, te, tn = (c[k] for k in CASES)
+    lines = [
+        "# flexsim reproduce: paper vs ours",
+        "",
+        f"{'Quick run (coarse grid, short holds). ' if summary['quick'] else ''}"
+        f"Plans: N = {summary['grid']} intervals; every figure is from this run's closed loop "
+        f"(AC on the MJCF robot). Wall time {summary['wall_s']:.0f} s.",
+        "",
+        "| quantity | paper | ours |",
+        "| --- | --- | --- |",
+        f"| t_PCTOM, with elastic bounds [s] | {PAPER['pctom_elastic']} | {pe['t_e']:.4f} |",
+        f"| t_PTPTOM, with elastic bounds [s] | {PAPER['ptptom_elastic']} | {te['t_e']:.4f} |",
+        f"| PTPTOM faster than PCTOM [%] | {PAPER['improvement_pct']} | "
+        f"{summary['improvement_pct']:.1f} |",
+        f"| t_PCTOM / t_PTPTOM without [s] | - | {pn['t_e']:.4f} / {tn['t_e']:.4f} |",
+        f"| max abs Q_A, with (PCTOM / PTPTOM) [N m] | <= 185 | {max(pe['max_abs_Q_A']):.0f} / "
+        f"{max(te['max_abs_Q_A']):.0f} |",
+        f"| max abs Q_A, without [N m] | above 185 | {max(pn['max_abs_Q_A']):.0f} / "
+        f"{max(tn['max_abs_Q_A']):.0f} |",
+        f"| max abs dQ_A, with [N m/s] | <= 1200 | {max(pe['max_abs_dQ_A']):.0f} / "
+        f"{max(te['max_abs_dQ_A']):.0f} |",
+        f"| max abs dQ_A, without [N m/s] | above 1200 | {max(pn['max_abs_dQ_A']):.0f} / "
+        f"{max(tn['max_abs_dQ_A']):.0f} |",
+        f"| max sigma_b / sigma_max, PCTOM with / without | < 1 / > 1 | "
+        f"{pe['max_sigma_b_ratio']:.2f} / {pn['max_sigma_b_ratio']:.2f} (IMU estimate "
+        f"{pe['max_sigma_b_ratio_est']:.2f} / {pn['max_sigma_b_ratio_est']:.2f}) |",
+        f"| residual TCP vibration, PCTOM with / without [m/s^2] | much smaller with | "
+        f"{pe['residual_vibration']:.3f} / {pn['residual_vibration']:.3f} |",
+        f"| residual TCP vibration, PTPTOM with / without [m/s^2] | much smaller with | "
+        f"{te['residual_vibration']:.3f} / {tn['residual_vibration']:.3f} |",
+        "",
+        "Q_A, dQ_A and sigma_b are the real robot's (gear spring torques and their rate, beam "
+        "first-hinge moments); residual vibration is the peak |a2 - a2_des| in the first "
+        f"{RESIDUAL_WINDOW} s after the motion (definitions: `flexsim.metrics`).",
+        "",
+        "## Per case",
+        "",
+        "| case | t_e [s] | RMS TCP acc. error [m/s^2] | residual vibration [m/s^2] | "
+        "max abs Q_A [N m] | max abs dQ_A [N m/s] | sigma_b / sigma_max (gauge / IMU) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for case, m in c.items():
+        lines.append(
+            f"| {case} | {m['t_e']:.4f} | {m['rms_tcp_acc_error']:.3f} | "
+            f"{m['residual_vibration']:.3f} | {_fmt3(m['max_abs_Q_A'])} | "
+            f"{_fmt3(m['max_abs_dQ_A'])} | {m['max_sigma_b_ratio']:.2f} / "
+            f"{m['max_sigma_b_ratio_est']:.2f} |"
+        )
+    lines += ["", "## The paper's claims on our robot", ""]
+    for cl in summary["claims"]:
+        lines.append(f"- **{'holds' if cl['holds'] else 'does not hold'}**: {cl['claim']}. "
+                     f"{cl['evidence']}.")  # fmt: skip
+    lines += ["", "## Figures and recordings", ""]
+    for name, files in summary["experiments"].items():
+        links = ", ".join(f"[{k}]({name}/{v})" for k, v in files.items())
+        lines.append(f"- {name}: {links}")
+    return "\n".join(lines) + "\n"
+
+
+def reproduce(ctx: Context) -> dict[str, Any]:
+    """Plan the four cases, run figs. 5-17, write ``summary.json`` and ``summary.md`` in
+    ``ctx.out``; returns the summary."""
+    t0 = time.perf_counter()
+    for i, case in enumerate(CASES):
+        ctx.say(f"[plan {i + 1}/{len(CASES)}] {case}")
+        ctx.trajectory(case)
+    experiments: dict[str, dict[str, str]] = {}
+    for i, mod in enumerate(MODULES):
+        ctx.say(f"[{i + 1}/{len(MODULES)}] {mod}")
+        s = run_experiment(mod, ctx)
+        experiments[mod] = {**s.get("files", {}), "summary": "summary.json"}
+    for case in CASES:
+        ctx.case_run(case).save(ctx.folder("runs") / f"{case}.npz")
+    cases = _case_table(ctx)
+    lim = ctx.params.limits
+    bounds = {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist()}
+    summary: dict[str, Any] = {
+        "quick": ctx.quick,
+        "grid": ctx.grid,
+        "paper": PAPER,
+        "improvement_pct": improvement_pct(cases),
+        "bounds": bounds,
+        "cases": cases,
+        "claims": check_claims(cases, bounds),
+        "experiments": experiments,
+        "runs": {case: f"runs/{case}.npz" for case in CASES},
+        "wall_s": time.perf_counter() - t0,
+    }
+    write_summary(ctx.out, summary)
+    atomic_write_text(ctx.out / "summary.md", _markdown(summary))
+    ctx.say(f"wrote {ctx.out / 'summary.md'} and summary.json ({summary['wall_s']:.0f} s)")
+    return json.loads(json.dumps(summary, default=str))

@@ -1,0 +1,109 @@
+"""Vibration and load metrics of a closed-loop run, defined once for every experiment.
+
+* **TCP acceleration error**: ``a2 - a2_des``, the TCP accelerometer (sensor frame, gravity
+  included as an accelerometer reads it) minus what the reduced model predicts for the desired
+  motion. At rest the two agree up to the static sag, so the error is the vibration plus the
+  tracking error.
+* ``rms_tcp_acc_error``: RMS of its Euclidean norm during the motion (0 <= t <= t_e) [m/s^2].
+* ``residual_vibration``: the peak of its Euclidean norm in the first
+  :data:`RESIDUAL_WINDOW` seconds of the hold after the motion [m/s^2].
+* ``max_abs_Q_A`` / ``max_abs_dQ_A``: the largest true gear spring torque (the real robot's Q_A)
+  and its rate, per axis, from the start of the motion to the end of the run [N m, N m/s].
+* ``max_sigma_b_ratio``: the largest bending stress of eq. (34) over sigma_max of eq. (35), from
+  the beams' own first-hinge moments (virtual strain gauges); ``max_sigma_b_ratio_est`` the same
+  from the accelerometer-based Q_A of eq. (20), as the paper computed it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexsim.params import RobotParams
+from flexsim.runlog import RunLog
+
+__all__ = [
+    "RESIDUAL_WINDOW",
+    "case_metrics",
+    "dQ_A_true",
+    "max_abs",
+    "residual_vibration",
+    "residual_vibration_per_axis",
+    "rms_tcp_acc_error",
+    "sigma_b_est",
+    "tcp_acc_error",
+]
+
+FloatArray = NDArray[np.float64]
+#: length of the hold window in which the residual vibration is measured [s]
+RESIDUAL_WINDOW = 0.5
+
+
+def tcp_acc_error(run: RunLog) -> FloatArray:
+    """(n, 3) measured minus desired TCP acceleration (sensor frame) [m/s^2]."""
+    return np.asarray(run["a2"] - run["a2_des"])
+
+
+def _norm(e: FloatArray) -> FloatArray:
+    return np.asarray(np.linalg.norm(e, axis=1))
+
+
+def rms_tcp_acc_error(run: RunLog) -> float:
+    """RMS of |a2 - a2_des| during the motion [m/s^2]."""
+    e = _norm(tcp_acc_error(run))[run.phase("motion")]
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def _hold_window(run: RunLog, window: float) -> NDArray[np.bool_]:
+    """Mask of the first ``window`` seconds after the motion; ValueError if the hold is shorter."""
+    held = run.t[-1] - run.duration
+    if not run.phase("hold").any() or held < window - 1e-9:
+        raise ValueError(
+            f"residual vibration needs a hold of >= {window} s after the motion; this run holds "
+            f"{max(held, 0.0):.3f} s"
+        )
+    return np.asarray(run.phase("hold") & (run.t <= run.duration + window + 1e-12))
+
+
+def residual_vibration(run: RunLog, window: float = RESIDUAL_WINDOW) -> float:
+    """Peak |a2 - a2_des| in the first ``window`` seconds after the motion [m/s^2]."""
+    return float(np.max(_norm(tcp_acc_error(run))[_hold_window(run, window)]))
+
+
+def residual_vibration_per_axis(run: RunLog, window: float = RESIDUAL_WINDOW) -> list[float]:
+    """Peak |a2 - a2_des| per sensor axis (x, y, z) in the same window [m/s^2]."""
+    peak = np.max(np.abs(tcp_acc_error(run)[_hold_window(run, window)]), axis=0)
+    return [float(v) for v in peak]
+
+
+def dQ_A_true(run: RunLog) -> FloatArray:
+    """(n, 3) rate of the true gear spring torque, central differences at the cycle [N m/s]."""
+    return np.asarray(np.gradient(run["Q_A_true"], run.t, axis=0))
+
+
+def max_abs(x: FloatArray, run: RunLog) -> FloatArray:
+    """Per-axis max |x| from the start of the motion to the end of the run (settle excluded)."""
+    return np.asarray(np.max(np.abs(x[~run.phase("settle")]), axis=0))
+
+
+def sigma_b_est(run: RunLog, params: RobotParams) -> FloatArray:
+    """(n, 3) bending stress of eq. (34) from the accelerometer-based Q_A of eq. (20) [Pa]."""
+    return np.asarray(run["Q_A_est"] / params.tube.section_modulus)
+
+
+def case_metrics(run: RunLog, params: RobotParams) -> dict[str, Any]:
+    """Every metric of the module doc for one run (floats and per-axis lists)."""
+    smax = params.tube.sigma_max
+    return {
+        "rms_tcp_acc_error": rms_tcp_acc_error(run),
+        "residual_vibration": residual_vibration(run),
+        "residual_vibration_per_axis": residual_vibration_per_axis(run),
+        "max_abs_Q_A": max_abs(run["Q_A_true"], run).tolist(),
+        "max_abs_dQ_A": max_abs(dQ_A_true(run), run).tolist(),
+        "max_abs_Q_A_est": max_abs(run["Q_A_est"], run).tolist(),
+        "max_abs_dQ_A_est": max_abs(run["dQ_A_est"], run).tolist(),
+        "max_sigma_b_ratio": float(np.max(max_abs(run["sigma_b"], run)) / smax),
+        "max_sigma_b_ratio_est": float(np.max(max_abs(sigma_b_est(run, params), run)) / smax),
+    }

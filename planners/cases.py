@@ -1,0 +1,131 @@
+"""The paper's four time-optimal cases and a disk cache of their planned trajectories.
+
+A case is a planner (PCTOM, eq. 29, along the configured line; PTPTOM, eq. 31, between the IK of
+its end points) with or without the elastic bounds on Q_A and dQ_A. Planned trajectories are
+cached as ``.npz`` in ``$FLEXSIM_CACHE/plans`` under a key that hashes everything the result
+depends on: the parameter values (including the reduced model's K), the case, the planner
+options and the source of the planner and model code. A changed parameter or a code change
+replans; a corrupt cache file is replanned and overwritten (written atomically).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from flexsim.codegen import cache_dir
+from flexsim.path import Path as FlexPath
+from flexsim.reduced import ReducedModel
+from flexsim.trajectory import Trajectory, TrajectoryFileError
+from planners.pctom import plan_pctom
+from planners.ptptom import plan_ptptom
+from planners.timeopt import PlannerOptions, PlanResult
+
+__all__ = ["CASES", "PAPER", "Case", "cached_case_trajectory", "plan_case"]
+
+log = logging.getLogger(__name__)
+
+#: the four cases in the order of the paper's discussion
+CASES = ("pctom_elastic", "pctom_none", "ptptom_elastic", "ptptom_none")
+#: the paper's minimum times with the elastic bounds [s] and PTPTOM's improvement [%]
+PAPER = {"pctom_elastic": 0.797, "ptptom_elastic": 0.648, "improvement_pct": 18.7}
+
+
+@dataclass(frozen=True)
+class Case:
+    kind: str  # "pctom" or "ptptom"
+    elastic_limits: bool
+
+    @classmethod
+    def parse(cls, name: str) -> Case:
+        """``pctom_elastic`` -> Case("pctom", True); ValueError names the valid cases."""
+        if name not in CASES:
+            raise ValueError(f"unknown case {name!r}; valid: {', '.join(CASES)}")
+        kind, bounds = name.split("_")
+        return cls(kind, bounds == "elastic")
+
+    @property
+    def name(self) -> str:
+        return f"{self.kind}_{'elastic' if self.elastic_limits else 'none'}"
+
+
+def plan_case(
+    model: ReducedModel,
+    case: str | Case,
+    options: PlannerOptions | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> PlanResult:
+    """Plan one case on the model's configured path (``elastic_limits`` comes from the case)."""
+    c = case if isinstance(case, Case) else Case.parse(case)
+    base = options or PlannerOptions()
+    opts = PlannerOptions(**{**asdict(base), "elastic_limits": c.elastic_limits})
+    params = model.params
+    if c.kind == "pctom":
+        return plan_pctom(model, FlexPath.from_params(params), opts, progress=progress)
+    kin = model.kinematics
+    return plan_ptptom(model, kin.ik(params.path.start), kin.ik(params.path.end), opts,
+                       progress=progress)  # fmt: skip
+
+
+def _code_digest() -> str:
+    """SHA-256 of the source files a planned trajectory depends on."""
+    import flexsim
+    import planners
+
+    h = hashlib.sha256()
+    files = sorted(Path(planners.__file__).parent.glob("*.py"))
+    core = Path(flexsim.__file__).parent
+    files += [core / f for f in ("reduced.py", "kinematics.py", "path.py", "trajectory.py")]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cache_key(model: ReducedModel, case: str, options: PlannerOptions) -> str:
+    """Hash of the parameters, the case, the options (elastic_limits set by the case) and the
+    planner code."""
+    opts = {k: v for k, v in asdict(options).items() if k != "elastic_limits"}
+    blob = json.dumps(
+        {"params": model.params.digest(), "case": case, "options": opts, "code": _code_digest()},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def cached_case_trajectory(
+    model: ReducedModel,
+    case: str,
+    options: PlannerOptions | None = None,
+    *,
+    use_cache: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[Trajectory, bool]:
+    """The planned trajectory of ``case`` (samples every 0.4 ms) and whether it came from the
+    cache. Its ``meta`` holds the solver statistics and the dense-grid check."""
+    Case.parse(case)
+    options = options or PlannerOptions()
+    say = progress or (lambda msg: log.info("%s", msg))
+    file = cache_dir("plans") / f"{case}-N{options.N}-{cache_key(model, case, options)[:20]}.npz"
+    if use_cache and file.exists():
+        try:
+            traj = Trajectory.load(file)
+            say(f"{case}: planned trajectory from the cache ({file})")
+            return traj, True
+        except TrajectoryFileError as e:
+            say(f"{case}: cache file unreadable ({e}); planning again")
+    say(f"{case}: planning (N = {options.N})")
+    res = plan_case(model, case, options, progress=say)
+    meta = {**res.trajectory.meta, **res.summary(), "case": case}
+    traj = Trajectory(**res.trajectory.arrays(), meta=meta)
+    if use_cache:
+        traj.save(file)
+    say(f"{case}: t_e = {res.t_e:.4f} s, {res.iterations} IPOPT iterations, "
+        f"{res.build_s + res.solve_s:.1f} s")  # fmt: skip
+    return traj, False

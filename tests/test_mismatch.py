@@ -1,0 +1,95 @@
+"""The mismatch study: the same table on the process pool, inline and on a Dask cluster;
+resuming; failed samples recorded; the report's numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import experiments.mismatch as mm
+from experiments.mismatch import StudyConfig, StudyMismatchError, run_study, study_trajectories
+from experiments.mismatch_report import analyse, report
+from experiments.study_table import read_rows
+from flexsim.mjcf import SimulationUnstableError
+
+CONFIG = StudyConfig(samples=2, seed=3, cases=("pctom_elastic", "pctom_none"), grid=50)
+
+
+@pytest.fixture(scope="module")
+def pool_table(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return run_study(CONFIG, tmp_path_factory.mktemp("pool"), workers=2)
+
+
+def test_table_has_one_row_per_sample_and_case(pool_table: Path) -> None:
+    rows = read_rows(pool_table)
+    assert [(r["sample"], r["case"]) for r in rows] == [
+        ("0", "pctom_elastic"), ("0", "pctom_none"), ("1", "pctom_elastic"), ("1", "pctom_none")
+    ]  # fmt: skip
+    assert all(r["error"] == "" for r in rows)
+    for r in rows:
+        assert 0.0 <= float(r["payload"]) <= 5.0 and float(r["residual_vibration"]) > 0.0
+    # the elastic plan is slower; the table states the nominal plan's duration
+    assert float(rows[0]["t_e"]) > float(rows[1]["t_e"])
+
+
+def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    inline = run_study(CONFIG, tmp_path / "inline", workers=1)
+    assert inline.read_bytes() == pool_table.read_bytes()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:  # fmt: skip
+        on_dask = run_study(CONFIG, tmp_path / "dask", scheduler=cluster.scheduler_address)
+    assert on_dask.read_bytes() == pool_table.read_bytes()
+
+
+def test_resume_skips_finished_samples_and_refuses_another_study(
+    pool_table: Path, tmp_path: Path
+) -> None:
+    folder = tmp_path / "resume"
+    folder.mkdir()
+    lines = pool_table.read_text().splitlines(keepends=True)
+    (folder / "table.csv").write_text("".join(lines[:3]) + lines[3][:10])  # sample 0 + a torn line
+    (folder / "study.json").write_text((pool_table.parent / "study.json").read_text())
+    said: list[str] = []
+    run_study(CONFIG, folder, workers=1, progress=said.append)
+    assert any("1 of 2 samples already in" in s for s in said)
+    assert any("1 samples x 2 cases" in s for s in said)
+    assert (folder / "table.csv").read_bytes() == pool_table.read_bytes()
+    other = StudyConfig(samples=3, seed=3, cases=CONFIG.cases, grid=50)
+    with pytest.raises(StudyMismatchError, match="holds a different study"):
+        run_study(other, folder, workers=1)
+
+
+def test_a_failing_run_is_recorded_and_the_study_goes_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = mm.run_case
+
+    def flaky(task: Any, trajectory: Any, **kw: Any) -> Any:
+        if task.index == 1 and trajectory.meta["case"] == "pctom_none":
+            raise SimulationUnstableError("MJCF simulation unstable at t = 0.3 s in joint 'x'")
+        return real(task, trajectory, **kw)
+
+    monkeypatch.setattr(mm, "run_case", flaky)
+    rows = read_rows(run_study(CONFIG, tmp_path, workers=1))
+    bad = [r for r in rows if r["error"]]
+    assert [(r["sample"], r["case"]) for r in bad] == [("1", "pctom_none")]
+    assert bad[0]["error"].startswith("SimulationUnstableError: MJCF simulation unstable")
+    assert bad[0]["residual_vibration"] == "nan"
+    assert analyse(rows, CONFIG)["failed"] == {"pctom_elastic": 0, "pctom_none": 1}
+
+
+def test_report_files_and_robustness_numbers(pool_table: Path) -> None:
+    folder = pool_table.parent
+    s = report(CONFIG, folder, study_trajectories(CONFIG))
+    for f in ("mismatch.png", "worst_case.rrd", "summary.json", "summary.md"):
+        assert (folder / f).stat().st_size > 500, f
+    rows = read_rows(pool_table)
+    with_b = sorted(float(r["residual_vibration"]) for r in rows if r["case"] == "pctom_elastic")
+    rob = s["analysis"]["robustness"]["pctom"]["residual_vibration"]
+    # two samples: the 95th percentile interpolates between them
+    assert rob["p95_with"] == pytest.approx(with_b[0] + 0.95 * (with_b[1] - with_b[0]))
+    assert "95th percentile" in (folder / "summary.md").read_text()
