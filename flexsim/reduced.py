@@ -125,6 +125,17 @@ class ReducedModel:
     def kinematics(self) -> Kinematics:
         return Kinematics.from_params(self.params)
 
+    @cached_property
+    def _derived(self) -> dict[Any, Any]:
+        return {}
+
+    def derived(self, key: Any, build: Callable[[], Any]) -> Any:
+        """``build()`` once per model and ``key``: functions derived from the model (e.g. a
+        plant's compiled cycle map) that every user of the same model can share."""
+        if key not in self._derived:
+            self._derived[key] = build()
+        return self._derived[key]
+
     # ---- symbolic building blocks ---------------------------------------------------------
     def _body_terms(self, q: Any) -> list[tuple[_Body, Any, Any]]:
         """Per body: (body, COM position, body-frame angular Jacobian R^T J_w)."""

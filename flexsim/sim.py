@@ -309,7 +309,13 @@ class ReducedPlant:
 
     @cached_property
     def _bound(self) -> BoundFunction:
-        return BoundFunction(compile_function(self.cycle_function, enabled=self.model.compiled))
+        # compiled once per model (code generation alone takes ~0.1 s), fresh buffers per plant
+        m = self.model
+
+        def build() -> ca.Function:
+            return compile_function(self.cycle_function, enabled=m.compiled)
+
+        return BoundFunction(m.derived(("reduced_cycle", self.cycle, self.substeps), build))
 
     def static_link_angles(self, q_M0: FloatArray) -> FloatArray:
         """q_A with K (q_M0 - q_A) + Q_G,A(q_A) = 0 (Newton, numeric Jacobian)."""
