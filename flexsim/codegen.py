@@ -15,12 +15,21 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["BoundFunction", "MappedEvaluator", "cache_dir", "compile_function", "compile_functions"]
+__all__ = [
+    "BoundFunction",
+    "MappedEvaluator",
+    "cache_dir",
+    "cached_library",
+    "compile_function",
+    "compile_functions",
+    "source_digest",
+]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
@@ -59,11 +68,43 @@ def compile_function(f: ca.Function, *, enabled: bool = True) -> ca.Function:
     return compile_functions([f], enabled=enabled)[f.name()]
 
 
-def compile_functions(fs: list[ca.Function], *, enabled: bool = True) -> dict[str, ca.Function]:
+def source_digest(*modules: object) -> str:
+    """SHA-256 of the source files of ``modules`` (module objects): part of a cache key."""
+    h = hashlib.sha256(ca.CasadiMeta.version().encode())
+    for m in modules:
+        f = Path(str(getattr(m, "__file__", "")))
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cached_library(
+    name: str,
+    key: str,
+    names: Sequence[str],
+    build: Callable[[], list[ca.Function]],
+    *,
+    enabled: bool = True,
+) -> dict[str, ca.Function]:
+    """The compiled functions ``names`` of a library identified by ``key``, a hash the caller
+    makes of everything the functions depend on (parameters, source code). A hit loads the
+    library without building anything: for the planners' large derivative code, generating C
+    just to hash it took a second or two. A miss calls ``build()`` and compiles."""
+    cc = _compiler()
+    lib = cache_dir("codegen") / f"{name}_k{key[:20]}.so"
+    if enabled and cc is not None and lib.exists():
+        return {n: ca.external(n, str(lib)) for n in names}
+    return compile_functions(build(), enabled=enabled, lib_path=lib)
+
+
+def compile_functions(
+    fs: list[ca.Function], *, enabled: bool = True, lib_path: Path | None = None
+) -> dict[str, ca.Function]:
     """Compile several functions into one cached library; returns name -> function.
 
-    A function ``jac_<name>`` in the same library gives CasADi the derivatives of ``<name>``
-    (CasADi's naming rule for external functions)."""
+    The library is cached under a hash of its C source, or at ``lib_path`` (see
+    :func:`cached_library`). A function ``jac_<name>`` in the same library gives CasADi the
+    derivatives of ``<name>`` (CasADi's naming rule for external functions)."""
     cc = _compiler()
     if not enabled or cc is None:
         if enabled:
@@ -80,7 +121,7 @@ def compile_functions(fs: list[ca.Function], *, enabled: bool = True) -> dict[st
     n_instr = sum(f.n_instructions() for f in fs if f.is_a("SXFunction"))
     flags = [_opt_level(n_instr), *CFLAGS]
     key = hashlib.sha256((src + cc + " ".join(flags) + ca.CasadiMeta.version()).encode())
-    lib = cache_dir("codegen") / f"{name}_{key.hexdigest()[:20]}.so"
+    lib = lib_path or cache_dir("codegen") / f"{name}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
         log.info("compiling %s (%d instructions) with %s; cached in %s", name, n_instr, cc,
                  lib.parent)  # fmt: skip

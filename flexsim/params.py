@@ -276,9 +276,11 @@ class RobotParams:
         b = self.bodies
         return float(self.link_masses.sum() + b.elbow_housing.mass + b.tip.mass + self.payload_mass)
 
-    def digest(self) -> str:
-        """SHA-256 of the canonical value table: the cache key of everything built from it."""
-        canon = json.dumps(_jsonable(self.values), sort_keys=True)
+    def digest(self, *, without: tuple[str, ...] = ()) -> str:
+        """SHA-256 of the canonical value table: the cache key of everything built from it
+        (``without``: leave out the keys starting with these prefixes, e.g. ``"limits."``)."""
+        vals = {k: v for k, v in self.values.items() if not k.startswith(without)}
+        canon = json.dumps(_jsonable(vals), sort_keys=True)
         return hashlib.sha256(canon.encode()).hexdigest()
 
     def robot_digest(self) -> str:

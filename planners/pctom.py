@@ -9,6 +9,7 @@ flatness maps (15)-(16). Bounds |Q_M|, |dq_M|, |q_A'''| always; |Q_A|, |dQ_A| wi
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 
 import casadi as ca
@@ -54,7 +55,15 @@ def pctom_problem(path: Path) -> TimeOptimalProblem:
     return TimeOptimalProblem(
         kind="pctom", d=1, z_of=z_of, z_numeric=z_numeric, x_start=start, x_end=end,
         scale=POLY_SCALE[:, None].copy(), guess=poly_guess(np.ones(1)), extra=extra,
+        key=_path_key(path),
     )  # fmt: skip
+
+
+def _path_key(path: Path) -> str:
+    """Hash of what the PCTOM rows depend on beyond the model: r(sigma) and the elbow branch."""
+    k = path.kinematics
+    blob = f"{path.r.serialize()}|{k.shoulder.tolist()}|{k.l1}|{k.l2}|{k.elbow_up}"
+    return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def check_static_feasibility(model: ReducedModel, path: Path, elastic: bool) -> None:

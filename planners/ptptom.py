@@ -69,6 +69,7 @@ def ptptom_problem(q_start: ArrayLike, q_end: ArrayLike) -> TimeOptimalProblem:
     return TimeOptimalProblem(
         kind="ptptom", d=3, z_of=z_of, z_numeric=z_numeric, x_start=start, x_end=end,
         scale=scale, guess=_joint_polynomial(q0, q1), jerk_is_state=True,
+        key="joint chain",  # z = the chain itself: nothing beyond the model
     )  # fmt: skip
 
 

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import hashlib
 import logging
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -42,7 +44,7 @@ import numpy as np
 import scipy.sparse
 from numpy.typing import NDArray
 
-from flexsim.codegen import compile_functions
+from flexsim.codegen import cached_library, source_digest
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory
 from planners.polynomial import rest_to_rest_polynomial
@@ -70,6 +72,8 @@ FloatArray = NDArray[np.float64]
 #: the bounded quantities, in the order of the constraint rows of one point
 BOUND_NAMES = ("Q_M_motor", "dq_M", "d3q_A", "Q_A", "dQ_A")
 ELASTIC = ("Q_A", "dQ_A")
+#: threads for the per-point constraint, Jacobian and Hessian blocks (CasADi map "thread")
+THREADS = 2
 #: magnitude of the normalised derivatives of the degree-9 reference, used as scales
 POLY_SCALE = np.array([1.0, 2.4609375, 9.371976, 78.75, 622.53])
 
@@ -168,6 +172,8 @@ class TimeOptimalProblem:
         extra: optional symbolic extra constraints of a point (rows, lb, ub), e.g. dsigma >= 0.
         jerk_is_state: the jerk q_A^(3) is a state of the chain (PTPTOM), so it is linear within
             each interval and its node bounds imply the mid-point ones.
+        key: what ``z_of`` and ``extra`` depend on beyond the model (e.g. a hash of the path),
+            part of the key of the compiled point functions.
     """
 
     kind: str
@@ -180,6 +186,7 @@ class TimeOptimalProblem:
     guess: Callable[[FloatArray], FloatArray]
     extra: Callable[[list[Any]], tuple[Any, FloatArray, FloatArray]] | None = None
     jerk_is_state: bool = False  # the jerk is a chain state (PTPTOM): see _bounds
+    key: str = ""  # identifies z_of and extra (e.g. the path) for the compiled-code cache
 
 
 def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
@@ -190,26 +197,28 @@ def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
 @dataclass(frozen=True)
 class _PointType:
     """One constraint function of a grid point and its exact derivatives, all (5 d + 1) inputs
-    u = (s_0..s_4, T) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) / du^2."""
+    u = (s_0..s_4, T) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) / du^2.
+    The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound) normalises them in
+    the NLP, so the compiled code does not depend on the bounds."""
 
     g: ca.Function
     jac: ca.Function
     hess: ca.Function
     lb: FloatArray
     ub: FloatArray
+    scale: FloatArray
 
     @property
     def m(self) -> int:
         return int(self.g.size1_out(0))
 
 
-def _point_type(name: str, u: ca.SX, rows: ca.SX, lb: FloatArray, ub: FloatArray,
-                compiled: bool) -> _PointType:  # fmt: skip
+def _point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
     lam = ca.SX.sym("lam", rows.shape[0])
     J = ca.cse(ca.densify(ca.jacobian(rows, u)))
     H = ca.hessian(ca.dot(lam, rows), u)[0]
     out = ca.SX.sym("out", rows.shape[0])
-    fs = [
+    return [
         ca.Function(f"{name}_g", [u], [ca.cse(rows)]),
         # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
         # builds for the final multipliers) exists for the compiled function too
@@ -217,14 +226,11 @@ def _point_type(name: str, u: ca.SX, rows: ca.SX, lb: FloatArray, ub: FloatArray
         ca.Function(f"{name}_jac", [u], [J]),
         ca.Function(f"{name}_hess", [u, lam], [ca.cse(ca.densify(H))]),
     ]
-    lib = compile_functions(fs, enabled=compiled)
-    return _PointType(lib[f"{name}_g"], lib[f"{name}_jac"], lib[f"{name}_hess"], lb, ub)
 
 
-def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointType:
-    """The constraint rows of one grid point with every bound (one compiled library per problem
-    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, then the
-    problem's extra rows. A solve sets the bounds it does not use to +-inf."""
+def _point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX]:
+    """(u, rows): the symbolic point input and its constraint rows (bounded quantities in
+    physical units, then the problem's extra rows)."""
     d = problem.d
     u = ca.SX.sym("u", 5 * d + 1)
     T = u[5 * d]
@@ -235,14 +241,46 @@ def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointT
                  model.functions["flat"](*z), strict=True))  # fmt: skip
     quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
                   "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
-    lim = ca.DM(_limits(model, BOUND_NAMES))
-    rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES]) / lim
-    lb, ub = -np.ones(rows.shape[0]), np.ones(rows.shape[0])
+    rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES])
     if problem.extra is not None:
-        e, elb, eub = problem.extra(s)
-        rows = ca.vertcat(rows, e)
+        rows = ca.vertcat(rows, problem.extra(s)[0])
+    return u, rows
+
+
+def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointType:
+    """The constraint rows of one grid point with every bound (one compiled library per problem
+    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, then the
+    problem's extra rows. A solve sets the bounds it does not use to +-inf.
+
+    The library is found by a key of the model's parameters, the problem's ``key`` and the
+    source of the code that builds the rows, so a cached one loads without building the
+    symbolic derivatives (about 2 s)."""
+    import flexsim.kinematics
+    import flexsim.path
+    import flexsim.reduced
+    import planners.pctom
+    import planners.ptptom
+
+    d = problem.d
+    lb, ub = -np.ones(3 * len(BOUND_NAMES)), np.ones(3 * len(BOUND_NAMES))
+    scale = 1.0 / _limits(model, BOUND_NAMES)
+    if problem.extra is not None:
+        _, elb, eub = problem.extra([ca.SX.sym(f"s{j}", d) for j in range(5)])
         lb, ub = np.concatenate([lb, elb]), np.concatenate([ub, eub])
-    return _point_type(f"{problem.kind}_point", u, rows, lb, ub, model.compiled)
+        scale = np.concatenate([scale, np.ones(len(elb))])
+    code = source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, flexsim.reduced,
+                         flexsim.kinematics, flexsim.path)  # fmt: skip
+    # the bounds only scale the rows (outside the compiled code): changing one recompiles nothing
+    params = model.params.digest(without=("limits.",))
+    key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
+    name = f"{problem.kind}_point"
+    names = [f"{name}_g", f"{name}_jac", f"{name}_hess"]
+
+    def build() -> list[ca.Function]:
+        return _point_functions(name, *_point_rows(problem, model))
+
+    lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
+    return _PointType(lib[names[0]], lib[names[1]], lib[names[2]], lb, ub, scale)
 
 
 def _bounds(
@@ -415,50 +453,67 @@ def solve(
     x = ca.MX.sym("x", nw)
     p = ca.MX.sym("p", 0)
     lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", grid.n_lin + full.m * grid.n_full + left.m * (N - 1))
     D, b = grid.linear_constraints(problem.x_start, problem.x_end)
     P_full, P_left = grid.point_maps()
     nu = 5 * d + 1
-
-    def points(P: ca.DM, n: int) -> Any:
-        return ca.reshape(ca.mtimes(P, x), nu, n)
-
-    U_full, U_left = points(P_full, grid.n_full), points(P_left, N - 1)
-    G_full = full.g.map(grid.n_full)(U_full)
-    G_left = left.g.map(N - 1)(U_left)
-    g_expr = ca.vertcat(ca.mtimes(D, x) - b, ca.vec(G_full), ca.vec(G_left))
-
-    def blockdiag(blocks: Any, width: int) -> Any:
-        return ca.diagcat(*ca.horzsplit(blocks, width))
-
-    J_expr = ca.vertcat(
-        D,
-        ca.mtimes(blockdiag(full.jac.map(grid.n_full)(U_full), nu), P_full),
-        ca.mtimes(blockdiag(left.jac.map(N - 1)(U_left), nu), P_left),
-    )
-    o1, o2 = grid.n_lin, grid.n_lin + full.m * grid.n_full
-    L_full = ca.reshape(lam_g[o1:o2], full.m, grid.n_full)
-    L_left = ca.reshape(lam_g[o2:], left.m, N - 1)
-    Rm = grid.variation_matrix()
-    Hf = 2.0 * options.regularization / N * ca.mtimes(Rm.T, Rm)
-    H_expr = (
-        lam_f * Hf
-        + ca.mtimes([P_full.T, blockdiag(full.hess.map(grid.n_full)(U_full, L_full), nu), P_full])
-        + ca.mtimes([P_left.T, blockdiag(left.hess.map(N - 1)(U_left, L_left), nu), P_left])
-    )
-    e0 = np.zeros(nw)
-    e0[0] = 1.0
-    f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
-    grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
     # full points: N right sides of nodes, N mid-points, the final node; then the left sides
     lbg = np.concatenate([np.zeros(grid.n_lin), np.tile(lb_full, N), np.tile(lb_mid, N),
                           lb_full, np.tile(lb_left, N - 1)])  # fmt: skip
     ubg = np.concatenate([np.zeros(grid.n_lin), np.tile(ub_full, N), np.tile(ub_mid, N),
                           ub_full, np.tile(ub_left, N - 1)])  # fmt: skip
+    # Rows without bounds (the bounds a solve does not use) are left out of the NLP: IPOPT
+    # would carry them in its KKT system (a third of the rows for PTPTOM).
+    keep = np.flatnonzero(np.isfinite(lbg) | np.isfinite(ubg))
+    E = _sparse(list(range(len(keep))), keep.tolist(), [1.0] * len(keep),
+                (len(keep), len(lbg)))  # fmt: skip
+    lam_g = ca.MX.sym("lam_g", len(keep))
+    lam_all = ca.mtimes(E.T, lam_g)
+
+    def points(P: ca.DM, n: int) -> Any:
+        return ca.reshape(ca.mtimes(P, x), nu, n)
+
+    U_full, U_left = points(P_full, grid.n_full), points(P_left, N - 1)
+    par = ("thread", THREADS) if THREADS > 1 else ("serial",)
+    Sc = ca.diag(ca.DM(full.scale))  # row scaling of a point's rows: 1 / bound
+    G_full = ca.mtimes(Sc, full.g.map(grid.n_full, *par)(U_full))
+    G_left = ca.mtimes(Sc, left.g.map(N - 1, *par)(U_left))
+    g_expr = ca.mtimes(E, ca.vertcat(ca.mtimes(D, x) - b, ca.vec(G_full), ca.vec(G_left)))
+
+    def blockdiag(blocks: Any, width: int) -> Any:
+        return ca.diagcat(*ca.horzsplit(blocks, width))
+
+    J_expr = ca.mtimes(E, ca.vertcat(
+        D,
+        ca.mtimes(blockdiag(ca.mtimes(Sc, full.jac.map(grid.n_full, *par)(U_full)), nu), P_full),
+        ca.mtimes(blockdiag(ca.mtimes(Sc, left.jac.map(N - 1, *par)(U_left)), nu), P_left),
+    ))  # fmt: skip
+    o1, o2 = grid.n_lin, grid.n_lin + full.m * grid.n_full
+    # lam^T (scale * g) = (scale * lam)^T g: the compiled Hessian takes scaled multipliers
+    L_full = ca.mtimes(Sc, ca.reshape(lam_all[o1:o2], full.m, grid.n_full))
+    L_left = ca.mtimes(Sc, ca.reshape(lam_all[o2:], left.m, N - 1))
+    Rm = grid.variation_matrix()
+    Hf = 2.0 * options.regularization / N * ca.mtimes(Rm.T, Rm)
+    H_full = full.hess.map(grid.n_full, *par)(U_full, L_full)
+    H_left = left.hess.map(N - 1, *par)(U_left, L_left)
+    H_expr = (
+        lam_f * Hf
+        + ca.mtimes([P_full.T, blockdiag(H_full, nu), P_full])
+        + ca.mtimes([P_left.T, blockdiag(H_left, nu), P_left])
+    )
+    e0 = np.zeros(nw)
+    e0[0] = 1.0
+    f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
+    grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
+    lbg, ubg = lbg[keep], ubg[keep]
     ipopt_opts: dict[str, Any] = {
         "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
         "ipopt.linear_solver": "mumps",
+        # AMF ordering. The ordering changes the pivots, so the inertia corrections, so the
+        # iteration count: at N = 200 (four cases, same optimum to 5 digits, session 3) MUMPS'
+        # automatic choice (METIS) took 37-96 iterations, AMD 25-34, AMF 25-34 and the least
+        # time per iteration, PORD 248 (PTPTOM).
+        "ipopt.mumps_pivot_order": 2,
         # The initial guess is feasible and many bounds become active together; with the
         # default adaptive barrier IPOPT stalled at N >= 200 (PTPTOM) and N = 400 (PCTOM).
         # A monotone barrier from a small mu, with the guess kept close to its bounds,
@@ -475,10 +530,13 @@ def solve(
         **{k if k.startswith("ipopt.") else f"ipopt.{k}": v for k, v in options.ipopt.items()},
     }  # fmt: skip
     if warm_start is not None:
-        ipopt_opts.update({"ipopt.warm_start_init_point": "yes",
-                           "ipopt.warm_start_bound_push": 1e-9,
-                           "ipopt.warm_start_mult_bound_push": 1e-9,
-                           "ipopt.mu_init": 1e-6})  # fmt: skip
+        # measured on a 2.7 % tighter Q_A bound (session 3): 19-21 iterations from the earlier
+        # solution against 25-26 cold; mu_init = 1e-9 re-solves an unchanged problem in 2-7
+        # iterations but took 35-170 on the changed one
+        warm = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-6}  # fmt: skip
+        user = {k if k.startswith("ipopt.") else f"ipopt.{k}" for k in options.ipopt}
+        ipopt_opts.update({k: v for k, v in warm.items() if k not in user})
     say(f"{problem.kind}: building the NLP (N = {N}, {nw} variables, {g_expr.shape[0]} "
         "constraints)")  # fmt: skip
     solver = ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
@@ -490,7 +548,11 @@ def solve(
     lbx = -np.inf * np.ones(w.shape[0])
     ubx = np.inf * np.ones(w.shape[0])
     lbx[0] = 1e-3  # positive duration
-    if warm_start is not None and warm_start.solution["x"].shape[0] == w.shape[0]:
+    same_nlp = warm_start is not None and (
+        warm_start.solution["x"].shape[0] == w.shape[0]
+        and warm_start.solution["lam_g"].shape[0] == len(lbg)
+    )
+    if warm_start is not None and same_nlp:
         x0 = warm_start.solution["x"].copy()
         x0[0] = warm_start.t_e / T_guess  # the time variable is scaled by this solve's guess
         extra = {"lam_g0": warm_start.solution["lam_g"], "lam_x0": warm_start.solution["lam_x"]}
@@ -522,7 +584,7 @@ def solve(
     if status != "Solve_Succeeded":
         viol = np.maximum(gval - ubg, lbg - gval)
         i = int(np.argmax(viol))
-        where = _describe_row(i, n_dyn, n_full, N, full.m)
+        where = _describe_row(int(keep[i]), n_dyn, n_full, N, full.m)
         raise PlanningError(
             f"{problem.kind}: IPOPT did not converge: status {status} after {iters} iterations; "
             f"most violated constraint {where} by {viol[i]:.3g} (normalised by its bound)"

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
 from flexsim.params import RobotParams, with_overrides
 from flexsim.path import Path
 from flexsim.reduced import ReducedModel, build_reduced_model
-from planners.pctom import plan_pctom
+from planners.pctom import pctom_problem, plan_pctom
 from planners.ptptom import plan_ptptom
 from planners.spline import ChainSpline
 from planners.timeopt import (
@@ -101,6 +103,43 @@ def test_warm_start_converges_fast(model: ReducedModel, line: Path,
     assert res.iterations < ref.iterations
 
 
+def test_warm_start_on_a_changed_bound(model: ReducedModel, line: Path,
+                                       fast_plans: dict[str, PlanResult]) -> None:  # fmt: skip
+    """The use of a warm start: a 2.7 % tighter Q_A bound, from the earlier solution, reaches
+    the changed problem's optimum. (Fewer iterations than cold at N = 200, 19-21 vs 25-26; at
+    this test's N = 50 about the same, so only the optimum is asserted.)"""
+    tighter = build_reduced_model(with_overrides(model.params, {"limits.Q_A": [180.0] * 3}))
+    ref = fast_plans["pctom_elastic"]
+    cold = plan_pctom(tighter, line, ref.options)
+    warm = plan_pctom(tighter, line, ref.options, warm_start=ref)
+    assert warm.t_e == pytest.approx(cold.t_e, rel=1e-4) and cold.t_e > ref.t_e
+    _check_solution(warm)
+
+
+def test_compiled_rows_do_not_depend_on_the_bounds(
+    model: ReducedModel, line: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Changing a bound reuses the compiled point library; changing the robot does not."""
+    import planners.timeopt as timeopt
+
+    keys: list[str] = []
+
+    class Looked(Exception):
+        pass
+
+    def spy(name: str, key: str, *args: Any, **kw: Any) -> Any:
+        keys.append(key)
+        raise Looked  # the key is all this test needs: nothing is built or compiled
+
+    monkeypatch.setattr(timeopt, "cached_library", spy)
+    problem = pctom_problem(line)
+    for overrides in ({}, {"limits.Q_A": [100.0] * 3}, {"drives.gear_stiffness": [9e3] * 3}):
+        m = build_reduced_model(with_overrides(model.params, overrides))
+        with pytest.raises(Looked):
+            timeopt._point_type_for(problem, m)
+    assert keys[0] == keys[1] != keys[2]
+
+
 def test_toppra_baseline_is_faster_but_violates_higher_orders(
     model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
 ) -> None:
@@ -134,7 +173,7 @@ def test_bad_options() -> None:
         PlannerOptions(regularization=-1.0)
 
 
-@pytest.mark.slow
+# At the default N = 200 the four solves take 2-3 s each (session 3), so they run in the fast set
 @pytest.mark.parametrize("kind", ["pctom", "ptptom"])
 @pytest.mark.parametrize("elastic", [True, False])
 def test_default_grid(model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray],
