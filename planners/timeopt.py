@@ -514,6 +514,9 @@ def solve(
         # automatic choice (METIS) took 37-96 iterations, AMD 25-34, AMF 25-34 and the least
         # time per iteration, PORD 248 (PTPTOM).
         "ipopt.mumps_pivot_order": 2,
+        # the variables are scaled already: MUMPS' own scaling cost 10-30 % of the solve time
+        # (N = 200, three of the four cases; PCTOM with the bounds 3 iterations more without it)
+        "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0,
         # The initial guess is feasible and many bounds become active together; with the
         # default adaptive barrier IPOPT stalled at N >= 200 (PTPTOM) and N = 400 (PCTOM).
         # A monotone barrier from a small mu, with the guess kept close to its bounds,
