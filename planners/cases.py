@@ -13,11 +13,11 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
-from flexsim.codegen import cache_dir
+from flexsim.codegen import cache_dir, source_digest
 from flexsim.path import Path as FlexPath
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, TrajectoryFileError
@@ -73,18 +73,20 @@ def plan_case(
 
 
 def _code_digest() -> str:
-    """SHA-256 of the source files a planned trajectory depends on."""
-    import flexsim
-    import planners
+    """SHA-256 of the source a planned trajectory depends on (and the CasADi version)."""
+    import flexsim.kinematics
+    import flexsim.path
+    import flexsim.reduced
+    import flexsim.trajectory
+    import planners.pctom
+    import planners.polynomial
+    import planners.ptptom
+    import planners.spline
+    import planners.timeopt
 
-    h = hashlib.sha256()
-    files = sorted(Path(planners.__file__).parent.glob("*.py"))
-    core = Path(flexsim.__file__).parent
-    files += [core / f for f in ("reduced.py", "kinematics.py", "path.py", "trajectory.py")]
-    for f in files:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
+    return source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, planners.timeopt,
+                         planners.spline, planners.polynomial, flexsim.reduced,
+                         flexsim.kinematics, flexsim.path, flexsim.trajectory)  # fmt: skip
 
 
 def cache_key(model: ReducedModel, case: str, options: PlannerOptions) -> str:
