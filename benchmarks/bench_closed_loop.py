@@ -1,7 +1,9 @@
 """Benchmark: real-time factor of a closed-loop run (fig.-6 trajectory, AC and PD).
 
 Side by side in the same process: the physics alone (``mj_step`` over the same number of
-steps, in C) as the baseline, the MJCF plant in closed loop, and the reduced-model plant.
+steps, in C; MuJoCo's implicitfast and the plant's single-factorisation step) as the baseline,
+the MJCF plant in closed loop with the C loop and with the Python loop, and the reduced-model
+plant.
 Real-time factor = simulated seconds / wall seconds of the whole ``simulate`` call (and of its
 control loop alone); medians of the repeats. Prints JSON.
 Run: ``python benchmarks/bench_closed_loop.py``. Target (issue 4): >= 10x for the default robot.
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -22,6 +25,10 @@ from flexsim.path import Path
 from flexsim.reduced import build_reduced_model
 from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
 from planners.polynomial import polynomial_trajectory
+
+
+def _median(metas: list[dict[str, float]], key: str) -> float:
+    return float(np.median([m[key] for m in metas]))
 
 
 def main(repeats: int = 5) -> dict[str, object]:
@@ -36,22 +43,32 @@ def main(repeats: int = 5) -> dict[str, object]:
         row: dict[str, object] = {"nv": robot.model.nv}
         for c in ("pd", "ac"):
             law = make_controller(c, model)
-            simulate(MjcfPlant(robot), law, traj, opts)  # warm-up (compiles, caches)
-            metas = [simulate(MjcfPlant(robot), law, traj, opts).meta for _ in range(repeats)]
-            # the whole simulate() call (references, equilibrium start, loop, results) ...
-            row[f"rtf_closed_loop_{c}"] = float(np.median([m["realtime_factor"] for m in metas]))
-            # ... and its control loop alone
-            row[f"rtf_loop_only_{c}"] = float(np.median([m["loop_realtime_factor"] for m in metas]))
-        d = mujoco.MjData(robot.model)
+            for loop in ("c", "python"):
+                o = replace(opts, compiled_loop=loop == "c")
+                simulate(MjcfPlant(robot), law, traj, o)  # warm-up (compiles, caches)
+            metas: dict[str, list[dict[str, float]]] = {"c": [], "python": []}
+            for _ in range(repeats):  # interleaved: the machine's speed drifts
+                for loop in ("c", "python"):
+                    o = replace(opts, compiled_loop=loop == "c")
+                    metas[loop].append(simulate(MjcfPlant(robot), law, traj, o).meta)
+            for loop, ms in metas.items():
+                sfx = "" if loop == "c" else "_python_loop"
+                # the whole simulate() call (references, equilibrium start, loop, results) ...
+                row[f"rtf_closed_loop_{c}{sfx}"] = _median(ms, "realtime_factor")
+                # ... and its control loop alone
+                row[f"rtf_loop_only_{c}{sfx}"] = _median(ms, "loop_realtime_factor")
         n = round((opts.settle + traj.duration + opts.hold) / timestep)
-        phys = []
-        for _ in range(repeats):
-            mujoco.mj_resetData(robot.model, d)
-            t0 = time.perf_counter()
-            mujoco.mj_step(robot.model, d, n)
-            phys.append(n * timestep / (time.perf_counter() - t0))
-        row["rtf_physics_only"] = float(np.median(phys))
-        row["us_per_physics_step"] = float(timestep / np.median(phys) * 1e6)
+        # MuJoCo's implicitfast step (two factorisations) and the plant's equivalent one
+        for key, m in (("", robot.model), ("_single_factorization", MjcfPlant(robot).model)):
+            d = mujoco.MjData(m)
+            phys = []
+            for _ in range(repeats):
+                mujoco.mj_resetData(m, d)
+                t0 = time.perf_counter()
+                mujoco.mj_step(m, d, n)
+                phys.append(n * timestep / (time.perf_counter() - t0))
+            row[f"rtf_physics_only{key}"] = float(np.median(phys))
+            row[f"us_per_physics_step{key}"] = float(timestep / np.median(phys) * 1e6)
         out[f"mjcf_timestep_{timestep:g}"] = row
     law = make_controller("ac", model)
     rtf = [simulate(ReducedPlant(model), law, traj, opts).meta["realtime_factor"]

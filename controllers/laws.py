@@ -121,9 +121,14 @@ class ControlLaw:
             ["u_motor", "log", "x_f_next"],
         )
 
+    @cached_property
+    def compiled_step_function(self) -> ca.Function:
+        """:attr:`step_function` compiled to C (cached on disk; looked up once per law)."""
+        return compile_function(self.step_function, enabled=self.model.compiled)
+
     def bound_step(self) -> BoundFunction:
         """The compiled step with preallocated buffers (see :class:`BoundFunction`)."""
-        return BoundFunction(compile_function(self.step_function, enabled=self.model.compiled))
+        return BoundFunction(self.compiled_step_function)
 
     def filter_state(self, Q_A0: FloatArray) -> FloatArray:
         """Filter state (3 n_s,) at rest with Q_A,est held at Q_A0 (so dQ_A,est starts at 0)."""
@@ -135,6 +140,15 @@ class ControlLaw:
     def references(self, z: FloatArray, flat: dict[str, FloatArray]) -> FloatArray:
         """Reference rows (n, 15) from the desired flat output z (5, n, 3) and its flat map."""
         return reference_rows(self, z, flat)
+
+    def feedforward(self, z: FloatArray, flat: dict[str, FloatArray]) -> FloatArray:
+        """u_ref (n, 3), link side: the last three columns of :meth:`references`. AC: Q_M,d of
+        eq. (16); PD: the static gravity torque at q_A,d (with gravity compensation) or 0."""
+        if self.name == "ac":
+            return flat["Q_M"]
+        if not self.gravity_compensation:
+            return np.zeros((z.shape[1], 3))
+        return self.model.static_torque(z[0])
 
     def describe(self) -> dict[str, object]:
         return {
@@ -164,12 +178,9 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
             imu = law.model.imu(z[0], z[1], z[2])
             Q_ref = law.estimate(flat["q_M"], imu["a1"], imu["a2"])
             dQ_ref = law.dQ_filter.apply(Q_ref)
-        return np.hstack([flat["q_M"], flat["dq_M"], Q_ref, dQ_ref, flat["Q_M"]])
-    u_ref = np.zeros((n, 3))
-    if law.gravity_compensation:
-        zs = np.stack([z[0], *np.zeros((4, n, 3))])
-        u_ref = law.model.flat_outputs(zs)["Q_A"]  # static: Q_A = -Q_G,A(q_A,d)
-    return np.hstack([z[0], z[1], np.zeros((n, 3)), np.zeros((n, 3)), u_ref])
+        return np.hstack([flat["q_M"], flat["dq_M"], Q_ref, dQ_ref, law.feedforward(z, flat)])
+    zero = np.zeros((n, 3))
+    return np.hstack([z[0], z[1], zero, zero, law.feedforward(z, flat)])
 
 
 def make_controller(

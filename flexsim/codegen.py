@@ -28,6 +28,8 @@ __all__ = [
     "cached_library",
     "compile_function",
     "compile_functions",
+    "compile_library",
+    "generated_source",
     "source_digest",
 ]
 
@@ -112,18 +114,41 @@ def compile_functions(
                         ", ".join(f.name() for f in fs))  # fmt: skip
         return {f.name(): f for f in fs}
     name = fs[0].name()
+    src = generated_source(fs)
+    n_instr = sum(f.n_instructions() for f in fs if f.is_a("SXFunction"))
+    what = f"{n_instr} instructions"
+    lib = compile_library(name, src, _opt_level(n_instr), lib_path=lib_path, what=what)
+    if lib is None:
+        return {f.name(): f for f in fs}
+    return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
+
+
+def generated_source(fs: Sequence[ca.Function]) -> str:
+    """The C source CasADi generates for ``fs`` (one file, no header)."""
+    name = fs[0].name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in fs:
             cg.add(f)
         cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c").read_text()
-    n_instr = sum(f.n_instructions() for f in fs if f.is_a("SXFunction"))
-    flags = [_opt_level(n_instr), *CFLAGS]
+        return Path(tmp, f"{name}.c").read_text()
+
+
+def compile_library(
+    name: str, src: str, opt: str = "-O1", *, lib_path: Path | None = None, what: str = ""
+) -> Path | None:
+    """Compile the C source ``src`` to a shared library, cached under a hash of the source and
+    the compiler command (or at ``lib_path``); None without a compiler or if it fails (logged).
+    """
+    cc = _compiler()
+    if cc is None:
+        log.warning("no C compiler found: %s runs without compiled code", name)
+        return None
+    flags = [opt, *CFLAGS]
     key = hashlib.sha256((src + cc + " ".join(flags) + ca.CasadiMeta.version()).encode())
     lib = lib_path or cache_dir("codegen") / f"{name}_{key.hexdigest()[:20]}.so"
     if not lib.exists():
-        log.info("compiling %s (%d instructions) with %s; cached in %s", name, n_instr, cc,
+        log.info("compiling %s%s with %s; cached in %s", name, f" ({what})" if what else "", cc,
                  lib.parent)  # fmt: skip
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
             c_file = Path(tmp, f"{name}.c")
@@ -132,11 +157,10 @@ def compile_functions(
             res = subprocess.run([cc, *flags, str(c_file), "-o", str(out), "-lm"],
                                  capture_output=True, text=True)  # fmt: skip
             if res.returncode != 0:
-                log.warning("compiling %s failed, using the virtual machine: %s", name,
-                            res.stderr[-2000:])  # fmt: skip
-                return {f.name(): f for f in fs}
+                log.warning("compiling %s failed: %s", name, res.stderr[-2000:])
+                return None
             os.replace(out, lib)
-    return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
+    return lib
 
 
 def _check_columns(f: ca.Function) -> None:

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.codegen import MappedEvaluator
 from flexsim.params import RobotParams
 
 __all__ = ["Kinematics", "UnreachableError", "rot_neg_y", "rot_z"]
@@ -113,14 +114,17 @@ class Kinematics:
             "J_elbow": ca.Function("J_elbow", [q], [ca.jacobian(e, q)]),
             "J_tcp": ca.Function("J_tcp", [q], [ca.jacobian(t, q)]),
             "ik": ca.Function("ik", [p], [self.ik_expr(p)]),
+            "fk": ca.Function("fk", [q], [e, t]),
         }
+
+    @cached_property
+    def _mapped(self) -> dict[str, MappedEvaluator]:
+        """fk and ik over many points without DM conversions (they cost as much as the work)."""
+        return {k: MappedEvaluator(self._functions[k]) for k in ("fk", "ik")}
 
     def fk(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(elbow, tcp) positions for q of shape (3,) or (n, 3); results of the same shape."""
-        qa = _as_points(q, "q")
-        f = self._functions
-        e = np.asarray(f["elbow"](qa.T)).T
-        t = np.asarray(f["tcp"](qa.T)).T
+        e, t = self._mapped["fk"](_as_points(q, "q"))
         return _shape_like(e, q), _shape_like(t, q)
 
     def jacobian_tcp(self, q: ArrayLike) -> FloatArray:
@@ -162,7 +166,7 @@ class Kinematics:
         """
         pts = _as_points(p, "point")
         self.check_reachable(pts)
-        q = np.asarray(self._functions["ik"](pts.T)).T
+        (q,) = self._mapped["ik"](pts)
         return _shape_like(q, p)
 
 

@@ -23,6 +23,7 @@ chain of hinged pieces. Contacts are disabled (the arm never touches anything).
 
 from __future__ import annotations
 
+import copy
 import logging
 import os
 from collections.abc import Mapping
@@ -427,6 +428,46 @@ def build_robot(params: RobotParams, options: MjcfOptions | None = None) -> Robo
     p = with_overrides(params, ov) if ov else params
     model = spec.compile()
     return Robot(model, spec, p, options, (beams[0], beams[1]))
+
+
+def single_factorization_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``model`` that takes the same implicit-damping step with one factorisation.
+
+    implicitfast (and Euler with implicit damping) solve (M + h D) qacc = f per step, where D
+    is the joint damping and f includes the damping force -D qvel; MuJoCo factorises M in the
+    forward pass and then M + h D again: two dense 46 x 46 factorisations, half of a step's
+    time. Folding h D into the armature makes the forward pass factorise M + h D itself, and
+    Euler without its own implicit damping (``mjDSBL_EULERDAMP``) then integrates that qacc:
+    v+ = v + h qacc, q+ from v+, the same update. Only the accelerometers differ: they read
+    the implicit qacc (the one integrated) instead of M^-1 f (0.001 % normalised RMS apart in
+    the closed loop, tests/test_sim.py). Statics are unchanged; kinetic-energy and mass-matrix
+    queries would see the extra armature, so the robot's own model stays physical and only a
+    simulator steps this copy.
+
+    The identity holds when joint damping is the only velocity derivative of the forces; for
+    anything else (actuators with velocity terms, tendon damping, fluid forces, other
+    integrators) ``model`` is returned unchanged.
+    """
+    opt = model.opt
+    implicit_damping = opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST or (
+        opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+        and not opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    )
+    velocity_terms = (
+        np.any(model.actuator_biastype != int(mujoco.mjtBias.mjBIAS_NONE))
+        or np.any(model.actuator_dyntype != int(mujoco.mjtDyn.mjDYN_NONE))
+        or np.any(model.actuator_gaintype != int(mujoco.mjtGain.mjGAIN_FIXED))
+        or (model.ntendon > 0 and np.any(model.tendon_damping != 0))
+        or opt.density != 0
+        or opt.viscosity != 0
+    )
+    if not implicit_damping or velocity_terms or not np.any(model.dof_damping > 0):
+        return model
+    out = copy.deepcopy(model)
+    out.dof_armature[:] = model.dof_armature + opt.timestep * model.dof_damping
+    out.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+    out.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    return out
 
 
 def step_checked(robot: Robot, data: mujoco.MjData, nstep: int = 1, *, vmax: float = 1e4) -> None:

@@ -248,6 +248,11 @@ class ReducedModel:
         """The flatness map compiled to C (cached on disk, see :mod:`flexsim.codegen`)."""
         return MappedEvaluator(compile_function(self.functions["flat"], enabled=self.compiled))
 
+    @cached_property
+    def imu_compiled(self) -> MappedEvaluator:
+        """The IMU kinematics of :meth:`imu` compiled to C (cached on disk)."""
+        return MappedEvaluator(compile_function(self.functions["imu"], enabled=self.compiled))
+
     def _imu_function(self) -> ca.Function:
         kin = self.kinematics
         q = [_sym(f"q{k}") for k in range(3)]  # q_A, dq_A, ddq_A
@@ -282,19 +287,38 @@ class ReducedModel:
         if za.ndim not in (2, 3) or za.shape[0] != 5 or za.shape[-1] != 3:
             raise ValueError(f"z must have shape (5, n, 3) or (5, 3), got {za.shape}")
         zz = za if za.ndim == 3 else za[:, None, :]
-        out = self.flat_compiled(*zz)
-        res = dict(zip(FLAT_OUTPUTS, out, strict=True))
+        keep, index = _repeated_rows(*zz)
+        out = self.flat_compiled(*zz[:, keep])
+        res = {k: v[index] for k, v in zip(FLAT_OUTPUTS, out, strict=True)}
         return res if za.ndim == 3 else {k: v[0] for k, v in res.items()}
 
     def imu(self, q_A: ArrayLike, dq_A: ArrayLike, ddq_A: ArrayLike) -> dict[str, FloatArray]:
         """Accelerations and rates at the IMU points, :data:`IMU_OUTPUTS` -> (n, 3)."""
         qs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (q_A, dq_A, ddq_A)]
-        out = self.functions["imu"](*[a.T for a in qs])
-        res = {k: np.asarray(v).T for k, v in zip(IMU_OUTPUTS, out, strict=True)}
+        for name, a in zip(("q_A", "dq_A", "ddq_A"), qs, strict=True):
+            if a.ndim != 2 or a.shape[1] != 3 or a.shape != qs[0].shape:
+                raise ValueError(f"imu: {name} must have shape (n, 3) like q_A, got {a.shape}")
+        keep, index = _repeated_rows(*qs)
+        out = self.imu_compiled(*[a[keep] for a in qs])
+        res = {k: v[index] for k, v in zip(IMU_OUTPUTS, out, strict=True)}
         return res if np.ndim(q_A) == 2 else {k: v[0] for k, v in res.items()}
 
     def mass_matrix(self, q_A: ArrayLike) -> FloatArray:
         return np.asarray(self.functions["M_A"](np.asarray(q_A, dtype=float)))
+
+    @cached_property
+    def _gravity_compiled(self) -> MappedEvaluator:
+        return MappedEvaluator(compile_function(self.functions["Q_G"], enabled=self.compiled))
+
+    def static_torque(self, q_A: ArrayLike) -> FloatArray:
+        """Q_A that holds q_A (n, 3) at rest: eq. (14) with dq_A = ddq_A = 0, Q_A = -Q_G,A(q_A)
+        (what eq. (16) gives for a flat output at rest)."""
+        qa = np.asarray(q_A, dtype=float)
+        if qa.ndim != 2 or qa.shape[1] != 3:
+            raise ValueError(f"q_A must have shape (n, 3), got {qa.shape}")
+        keep, index = _repeated_rows(qa)
+        (Q_G,) = self._gravity_compiled(qa[keep])
+        return -Q_G[index]
 
     def gravity_torque(self, q_A: ArrayLike) -> FloatArray:
         """Q_G,A(q_A) = -dV/dq_A [N m] (the static Q_A is its negative)."""
@@ -369,6 +393,19 @@ class ReducedModel:
                 f"reduced-model integration failed at t = {sol.t[-1]:.6g} s: {sol.message}"
             )
         return sol.t, sol.y.T
+
+
+def _repeated_rows(*arrays: FloatArray) -> tuple[NDArray[np.bool_], NDArray[np.intp]]:
+    """(keep, index) for arrays (n, ...): rows equal to the previous row in every array are
+    evaluated once (a trajectory at rest, e.g. a simulation's settle and hold phases, repeats
+    one sample thousands of times); ``f(a[keep])[index]`` equals ``f(a)`` row by row."""
+    n = len(arrays[0])
+    keep = np.ones(n, dtype=bool)
+    for a in arrays:
+        flat = np.reshape(a, (n, -1))
+        keep[1:] &= np.all(flat[1:] == flat[:-1], axis=1)
+    keep[1:] = ~keep[1:]
+    return keep, np.cumsum(keep) - 1
 
 
 def build_reduced_model(

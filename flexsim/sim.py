@@ -38,8 +38,9 @@ from numpy.typing import NDArray
 
 from controllers.laws import ControlLaw
 from flexsim.codegen import BoundFunction, compile_function
+from flexsim.fastloop import compiled_cycles
 from flexsim.kinematics import UnreachableError
-from flexsim.mjcf import Robot, SimulationUnstableError
+from flexsim.mjcf import Robot, SimulationUnstableError, single_factorization_model
 from flexsim.reduced import ReducedModel
 from flexsim.runlog import RunLog
 from flexsim.statics import solve_equilibrium
@@ -112,6 +113,9 @@ class SimOptions:
     #: feed-forward evaluated at the middle of each cycle (see :func:`simulate`)
     midpoint_feedforward: bool = True
     record_qpos: bool = True  # keep the MJCF qpos at every cycle (for replay in rerun)
+    #: run the control loop in C where the plant offers it (:mod:`flexsim.fastloop`); off: the
+    #: Python loop (same results, about 12 us more per cycle)
+    compiled_loop: bool = True
 
     def __post_init__(self) -> None:
         for k in ("settle", "hold"):
@@ -155,6 +159,23 @@ class Plant(Protocol):
 
     def describe(self) -> dict[str, Any]: ...
 
+    def compiled_loop(
+        self,
+        ctl: ca.Function,
+        *,
+        delay: int,
+        references: FloatArray,
+        noise: FloatArray | None,
+        y0: FloatArray,
+        inputs: list[FloatArray],
+        outputs: list[FloatArray],
+        log: FloatArray,
+    ) -> Callable[[int, int], None] | None:
+        """The loop of :func:`simulate` in C for cycles [k0, k1), after :meth:`start`, or None
+        (then the Python loop runs). ``ctl`` is the controller step, ``inputs``/``outputs``
+        its bound buffers, ``log`` the (n, 9) controller log."""
+        ...
+
 
 # ---- the MJCF robot --------------------------------------------------------------------------
 class MjcfPlant:
@@ -164,7 +185,8 @@ class MjcfPlant:
 
     def __init__(self, robot: Robot, *, record_qpos: bool = True) -> None:
         self.robot = robot
-        m = robot.model
+        # the same step with one factorisation instead of two (see the function)
+        self.model = m = single_factorization_model(robot.model)
         self.cycle = float(robot.params.sensors.control_cycle)
         sub = self.cycle / m.opt.timestep
         if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
@@ -183,7 +205,7 @@ class MjcfPlant:
         self._views = (d.qpos, d.sensordata, d.qfrc_spring, d.site_xpos[robot.site_ids["tcp"]])
 
     def start(self, n: int, q_M0: FloatArray) -> FloatArray:
-        m, d, r = self.robot.model, self.data, self.robot
+        m, d, r = self.model, self.data, self.robot
         mujoco.mj_resetData(m, d)
         r.set_pose(d, np.asarray(q_M0, dtype=float))
         qpos = solve_equilibrium(m, d, d.qpos.copy(), r.elastic_dofs)
@@ -199,11 +221,11 @@ class MjcfPlant:
         return np.array(d.sensordata)
 
     def presample(self) -> FloatArray:
-        mujoco.mj_forward(self.robot.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
         return np.array(self.data.sensordata)
 
     def step(self, k: int) -> None:
-        m, d = self.robot.model, self.data
+        m, d = self.model, self.data
         qpos, sensordata, spring, tcp = self._views
         if self._qpos is not None:
             self._qpos[k] = qpos
@@ -218,9 +240,9 @@ class MjcfPlant:
         d = self.data
         warn = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
         bad = warn.number > self._warn0
-        if not bad and np.all(np.isfinite(d.qvel)) and np.max(np.abs(d.qvel)) < 1e4:
+        if not bad and np.abs(d.qvel).max() < 1e4:  # False for NaN too
             return
-        m = self.robot.model
+        m = self.model
         dof = (
             int(warn.lastinfo) if bad else int(np.argmax(np.nan_to_num(np.abs(d.qvel), nan=np.inf)))
         )
@@ -253,16 +275,39 @@ class MjcfPlant:
             out["qpos"] = self._qpos.copy()
         return out
 
+    def compiled_loop(
+        self,
+        ctl: ca.Function,
+        *,
+        delay: int,
+        references: FloatArray,
+        noise: FloatArray | None,
+        y0: FloatArray,
+        inputs: list[FloatArray],
+        outputs: list[FloatArray],
+        log: FloatArray,
+    ) -> Callable[[int, int], None] | None:
+        d = self.data
+        return compiled_cycles(
+            ctl, self.model, d, substeps=self.substeps, delay=delay, references=references,
+            noise=noise, y0=y0, inputs=inputs, outputs=outputs,
+            views={"sensordata": d.sensordata, "spring": d.qfrc_spring,
+                   "tcp": d.site_xpos[self.robot.site_ids["tcp"]], "qpos": d.qpos},
+            logs={"S": self.samples, "L": log, "P": self._spring, "TCP": self._tcp,
+                  "Q": self._qpos},
+        )  # fmt: skip
+
     def describe(self) -> dict[str, Any]:
         o = self.robot.options
         return {
             "plant": "mjcf",
             "segments": o.segments,
             "torsion": o.torsion,
-            "timestep_s": self.robot.model.opt.timestep,
+            "timestep_s": self.model.opt.timestep,
             "substeps": self.substeps,
             "integrator": o.integrator,
-            "nv": self.robot.model.nv,
+            "single_factorization": self.model is not self.robot.model,
+            "nv": self.model.nv,
             "params_digest": self.robot.params.digest(),
         }
 
@@ -383,6 +428,9 @@ class ReducedPlant:
         out["bending_moment_out"] = np.zeros((len(X), 0))
         return out
 
+    def compiled_loop(self, ctl: ca.Function, **_: Any) -> None:
+        return None  # its cycle map is compiled already; the loop around it stays in Python
+
     def describe(self) -> dict[str, Any]:
         return {
             "plant": "reduced",
@@ -425,7 +473,7 @@ def simulate(
         # the drive holds u_k over [t_k, t_k + T): its best constant is the mean of u_ref
         # there, which is u_ref(t_k + T/2) to O(T^2); at t_k it would lag by half a cycle
         zm = trajectory.flat_output_at(t + 0.5 * T + trajectory.t[0])
-        R[:, 12:15] = law.references(zm, model.flat_outputs(zm))[:, 12:15]
+        R[:, 12:15] = law.feedforward(zm, model.flat_outputs(zm))
 
     if opt.delay_matched_reference and d > 0:
         # feedback compares the sample from t_(k-d) with the reference at t_(k-d), so a perfectly
@@ -444,28 +492,40 @@ def simulate(
     xf_in[:] = law.filter_state(step.outputs[1][3:6])
     step.bind_output(0, plant.ctrl)  # the command goes straight into the plant
     log_out, xf_out = step.outputs[1], step.outputs[2]
-    noise = opt.noise.draw(n)[:, :12] if opt.noise.any else None
+    noise = np.ascontiguousarray(opt.noise.draw(n)[:, :12]) if opt.noise.any else None
     L = np.zeros((n, 9))  # u_motor, Q_A_est, dQ_A_est
     S = plant.samples
     if progress:
         progress(f"simulating {n * T:.2f} s ({n} cycles) of '{law.name}' on the {plant.name} plant")
+    cycles = None
+    if opt.compiled_loop and model.compiled:
+        cycles = plant.compiled_loop(
+            law.step_function, delay=d, references=R, noise=noise, y0=y0,
+            inputs=step.inputs, outputs=step.outputs, log=L,
+        )  # fmt: skip
     wall0 = time.perf_counter()
-    for k in range(n):
-        if d == 0:
-            y_in[:] = plant.presample()[:12]
-        elif k >= d:
-            y_in[:] = S[k - d, :12]
-        else:
-            y_in[:] = y0[:12]
-        if noise is not None:
-            y_in += noise[k]
-        r_in[:] = R[k]
-        step()
-        xf_in[:] = xf_out
-        L[k] = log_out
-        plant.step(k)
-        if k % CHECK_EVERY == CHECK_EVERY - 1:
-            plant.check(k + 1)
+    if cycles is not None:  # the same loop in C (flexsim.fastloop; identical results)
+        for k0 in range(0, n, CHECK_EVERY):
+            k1 = min(k0 + CHECK_EVERY, n)
+            cycles(k0, k1)
+            plant.check(k1)
+    else:
+        for k in range(n):
+            if d == 0:
+                y_in[:] = plant.presample()[:12]
+            elif k >= d:
+                y_in[:] = S[k - d, :12]
+            else:
+                y_in[:] = y0[:12]
+            if noise is not None:
+                y_in += noise[k]
+            r_in[:] = R[k]
+            step()
+            xf_in[:] = xf_out
+            L[k] = log_out
+            plant.step(k)
+            if k % CHECK_EVERY == CHECK_EVERY - 1:
+                plant.check(k + 1)
     plant.check(n)
     loop = time.perf_counter() - wall0
     U, QE, DQE = L[:, 0:3], L[:, 3:6], L[:, 6:9]

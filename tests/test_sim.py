@@ -8,11 +8,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
 from controllers.laws import make_controller
-from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
+from flexsim.mjcf import (
+    MjcfOptions,
+    SimulationUnstableError,
+    build_robot,
+    single_factorization_model,
+)
 from flexsim.params import RobotParams
 from flexsim.path import Path as FlexPath
 from flexsim.reduced import ReducedModel
@@ -134,6 +140,61 @@ def test_unstable_run_names_time_and_joint(
         r"in joint '\w+'",
     ):
         simulate(MjcfPlant(rk4), make_controller("pd", model), fig6, SimOptions(hold=0.0))
+
+
+@pytest.mark.parametrize(
+    ("controller", "options"),
+    [
+        ("ac", {}),
+        ("ac", {"sensor_delay": 0.0}),
+        ("pd", {"noise": SensorNoise(acc=0.05, q_M=1e-5, seed=3), "record_qpos": False}),
+    ],
+)
+def test_compiled_loop_equals_the_python_loop(
+    robot, model: ReducedModel, fig6: Trajectory, controller: str, options: dict
+) -> None:  # type: ignore[no-untyped-def]
+    """flexsim.fastloop runs the same operations in the same order: bit-identical logs."""
+    law = make_controller(controller, model)
+    opts = [SimOptions(hold=0.2, settle=0.05, compiled_loop=c, **options) for c in (True, False)]
+    runs = [simulate(MjcfPlant(robot), law, fig6, o) for o in opts]
+    for k in runs[0].fields:
+        np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
+    if runs[0].qpos is not None:
+        np.testing.assert_array_equal(runs[0].qpos, runs[1].qpos)
+    assert np.max(np.abs(runs[0]["u_motor"])) > 0.1  # the controller really acted
+
+
+def test_single_factorization_step_equals_implicitfast(robot) -> None:  # type: ignore[no-untyped-def]
+    """The plant's model (h D folded into the armature, Euler without its implicit damping)
+    takes MuJoCo's implicitfast step: the same trajectory to rounding from a start with every
+    mode excited; the accelerometers read the integrated (implicit) qacc instead of M^-1 f,
+    measured 2.5e-4 of the peak here (0.001 % normalised RMS in the closed loop)."""
+    fast = MjcfPlant(robot).model
+    assert fast is not robot.model
+    assert fast.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_allclose(fast.dof_armature - robot.model.dof_armature,
+                               fast.opt.timestep * robot.model.dof_damping)  # fmt: skip
+    datas = [mujoco.MjData(m) for m in (robot.model, fast)]
+    acc = []
+    for m, d in zip((robot.model, fast), datas, strict=True):
+        d.qvel[:] = 0.3 * np.sin(np.arange(m.nv))  # every mode excited
+        d.ctrl[:] = [2.0, -3.0, 1.0]
+        mujoco.mj_step(m, d, 500)
+        acc.append(np.array(d.sensordata[6:12]))
+    a, b = datas
+    assert np.max(np.abs(a.qpos - b.qpos)) < 1e-9
+    assert np.max(np.abs(a.qvel - b.qvel)) < 1e-7
+    assert np.max(np.abs(acc[0] - acc[1])) < 5e-4 * np.max(np.abs(acc[0]))
+    # the robot's own model stays physical (mass matrix, energies)
+    assert robot.model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+
+
+def test_single_factorization_only_where_it_is_the_same_step(params: RobotParams) -> None:
+    rk4 = build_robot(params, MjcfOptions(timestep=4e-4, integrator="rk4")).model
+    assert single_factorization_model(rk4) is rk4
+    m = build_robot(params, MjcfOptions(timestep=4e-4)).model
+    m.actuator_biastype[0] = int(mujoco.mjtBias.mjBIAS_AFFINE)  # a velocity-dependent drive
+    assert single_factorization_model(m) is m
 
 
 def test_trajectory_interpolation_is_exact_for_polynomials() -> None:

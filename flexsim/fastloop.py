@@ -1,0 +1,227 @@
+"""The control loop of :func:`flexsim.sim.simulate` in C, for the MuJoCo plant.
+
+Per cycle the Python loop does a dozen small numpy copies and calls around one ``mj_step``
+(about 12 us of interpreter time per 400 us cycle, a third of the cycle's cost). This module
+generates one C file holding the controller's CasADi code and a loop that does the same thing in
+the same order (sample with delay and noise -> controller -> command into ``data.ctrl`` ->
+``mj_step`` -> logs), compiles it once (cached like every generated library,
+:func:`flexsim.codegen.compile_library`) and calls it through ctypes for a chunk of cycles at a
+time; between chunks the plant's own instability check runs, as in the Python loop. MuJoCo is
+called through its C API (the function pointers of the ``libmujoco`` the bindings loaded, the
+``MjModel``/``MjData`` addresses), and every array is the same numpy buffer the Python loop
+would write, so the two loops give identical results (tested bit for bit).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from flexsim.codegen import compile_library, generated_source
+
+__all__ = ["CompiledCycles", "compiled_cycles"]
+
+FloatArray = NDArray[np.float64]
+
+_LOOP_SOURCE = r"""
+/* ---- flexsim: the control loop of flexsim.sim.simulate (appended to the controller) ---- */
+#include <string.h>
+typedef void (*flexsim_mj_fn)(const void* m, void* d);
+
+typedef struct {
+  const void* model; void* data; flexsim_mj_fn step; flexsim_mj_fn forward;
+  long long substeps, delay, nx, nv, nq;
+  const double* R;      /* (n, 15) reference rows */
+  const double* noise;  /* (n, 12) sensor noise or NULL */
+  const double* y0;     /* (18,) the sample at the start state */
+  double* y; double* r; const double* gains; double* xf;  /* controller inputs */
+  double* ctrl; double* log; double* xf_next;             /* controller outputs */
+  const double* sensordata; const double* spring; const double* tcp; const double* qpos;
+  double* S; double* L; double* P; double* TCP; double* Q;  /* logs; Q may be NULL */
+} flexsim_loop;
+
+CASADI_SYMBOL_EXPORT void flexsim_cycles(const flexsim_loop* a, long long k0, long long k1) {
+  const casadi_real* arg[FLEXSIM_SZ_ARG];
+  casadi_real* res[FLEXSIM_SZ_RES];
+  casadi_int iw[FLEXSIM_SZ_IW + 1];
+  casadi_real w[FLEXSIM_SZ_W + 1];
+  long long k, i, j;
+  for (k = k0; k < k1; ++k) {
+    const double* s;
+    if (a->delay == 0) {
+      a->forward(a->model, a->data);
+      s = a->sensordata;
+    } else {
+      s = k >= a->delay ? a->S + (k - a->delay) * 18 : a->y0;
+    }
+    if (a->noise) {
+      for (i = 0; i < 12; ++i) a->y[i] = s[i] + a->noise[k * 12 + i];
+    } else {
+      memcpy(a->y, s, 12 * sizeof(double));
+    }
+    memcpy(a->r, a->R + k * 15, 15 * sizeof(double));
+    arg[0] = a->y; arg[1] = a->r; arg[2] = a->gains; arg[3] = a->xf;
+    res[0] = a->ctrl; res[1] = a->log; res[2] = a->xf_next;
+    FLEXSIM_CTL(arg, res, iw, w, 0);
+    memcpy(a->xf, a->xf_next, a->nx * sizeof(double));
+    memcpy(a->L + k * 9, a->log, 9 * sizeof(double));
+    if (a->Q) memcpy(a->Q + k * a->nq, a->qpos, a->nq * sizeof(double));
+    a->step(a->model, a->data);  /* its forward pass is at t_k: sensors, springs, sites */
+    memcpy(a->S + k * 18, a->sensordata, 18 * sizeof(double));
+    memcpy(a->P + k * a->nv, a->spring, a->nv * sizeof(double));
+    memcpy(a->TCP + k * 3, a->tcp, 3 * sizeof(double));
+    for (j = 1; j < a->substeps; ++j) a->step(a->model, a->data);
+  }
+}
+"""
+
+_P = ctypes.c_void_p
+_LL = ctypes.c_longlong
+
+
+class _Loop(ctypes.Structure):
+    _fields_ = [  # the order of flexsim_loop
+        *((n, _P) for n in ("model", "data", "step", "forward")),
+        *((n, _LL) for n in ("substeps", "delay", "nx", "nv", "nq")),
+        *((n, _P) for n in ("R", "noise", "y0", "y", "r", "gains", "xf", "ctrl", "log",
+                            "xf_next", "sensordata", "spring", "tcp", "qpos",
+                            "S", "L", "P", "TCP", "Q")),
+    ]  # fmt: skip
+
+
+def _mujoco_functions() -> tuple[int, int]:
+    """Addresses of ``mj_step`` and ``mj_forward`` in the libmujoco the bindings use."""
+    libs = glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
+    if not libs:
+        raise OSError("libmujoco not found next to the mujoco bindings")
+    lib = ctypes.CDLL(libs[0])  # already loaded by the bindings: the same copy
+    step = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+    forward = ctypes.cast(lib.mj_forward, ctypes.c_void_p).value
+    assert step is not None and forward is not None
+    return step, forward
+
+
+#: loaded loop libraries by the controller's serialised function: generating and hashing the C
+#: source to find the cached library costs milliseconds per run, this lookup microseconds
+_LOADED: dict[str, ctypes.CDLL | None] = {}
+
+
+def _library(ctl: ca.Function) -> ctypes.CDLL | None:
+    key = ctl.serialize()
+    if key not in _LOADED:
+        _LOADED[key] = _build_library(ctl)
+    return _LOADED[key]
+
+
+def _build_library(ctl: ca.Function) -> ctypes.CDLL | None:
+    n_in, n_out = [ctl.size1_in(i) for i in range(4)], [ctl.size1_out(j) for j in range(3)]
+    if ctl.n_in() != 4 or ctl.n_out() != 3 or n_in[:2] != [12, 15] or n_out[:2] != [3, 9]:
+        raise ValueError(
+            f"{ctl.name()}: not a controller step (y 12, r 15, gains, x_f) -> (u_motor 3, "
+            f"log 9, x_f_next); got inputs {n_in}, outputs {n_out}"
+        )
+    defs = (
+        f"#define FLEXSIM_CTL {ctl.name()}\n#define FLEXSIM_SZ_ARG {ctl.sz_arg()}\n"
+        f"#define FLEXSIM_SZ_RES {ctl.sz_res()}\n#define FLEXSIM_SZ_IW {ctl.sz_iw()}\n"
+        f"#define FLEXSIM_SZ_W {ctl.sz_w()}\n"
+    )
+    lib = compile_library(f"loop_{ctl.name()}", generated_source([ctl]) + defs + _LOOP_SOURCE)
+    if lib is None:
+        return None
+    cdll = ctypes.CDLL(str(lib))
+    cdll.flexsim_cycles.argtypes = [ctypes.POINTER(_Loop), _LL, _LL]
+    cdll.flexsim_cycles.restype = None
+    return cdll
+
+
+class CompiledCycles:
+    """Run cycles [k0, k1) of the loop in C: ``cycles(k0, k1)``. Holds every array it points to."""
+
+    def __init__(self, lib: ctypes.CDLL, loop: _Loop, keep: list[Any]) -> None:
+        self._fn = lib.flexsim_cycles
+        self._loop = loop
+        self._keep = keep  # the numpy arrays behind the pointers stay alive with this object
+
+    def __call__(self, k0: int, k1: int) -> None:
+        self._fn(ctypes.byref(self._loop), k0, k1)
+
+
+def _ptr(a: FloatArray | None, keep: list[Any], shape: tuple[int, ...] | None = None) -> int | None:
+    if a is None:
+        return None
+    if a.dtype != np.float64 or not a.flags["C_CONTIGUOUS"] or (shape and a.shape != shape):
+        raise ValueError(f"compiled loop: need a C-contiguous float64 array of shape {shape}, "
+                         f"got {a.dtype} {a.shape}")  # fmt: skip
+    keep.append(a)
+    return int(a.ctypes.data)
+
+
+def compiled_cycles(
+    ctl: ca.Function,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    *,
+    substeps: int,
+    delay: int,
+    references: FloatArray,
+    noise: FloatArray | None,
+    y0: FloatArray,
+    inputs: list[FloatArray],
+    outputs: list[FloatArray],
+    views: dict[str, FloatArray],
+    logs: dict[str, FloatArray | None],
+) -> Callable[[int, int], None] | None:
+    """The C loop over ``model``/``data`` with the controller ``ctl`` (its CasADi function),
+    or None without a C compiler (the caller then runs its Python loop).
+
+    ``inputs``/``outputs`` are the controller's buffers (y, r, gains, x_f / u_motor, log,
+    x_f_next; u_motor is ``data.ctrl``), ``views`` MuJoCo's arrays (sensordata, spring, tcp,
+    qpos), ``logs`` the plant's and the loop's logs (S, L, P, TCP, Q or None)."""
+    lib = _library(ctl)
+    if lib is None:
+        return None
+    step, forward = _mujoco_functions()
+    n = len(references)
+    keep: list[Any] = [model, data]
+    y, r, gains, xf = inputs
+    u, log_out, xf_next = outputs
+    nx = len(xf)
+    loop = _Loop(
+        model=model._address,
+        data=data._address,
+        step=step,
+        forward=forward,
+        substeps=substeps,
+        delay=delay,
+        nx=nx,
+        nv=model.nv,
+        nq=model.nq,
+        R=_ptr(references, keep, (n, 15)),
+        noise=_ptr(noise, keep, (n, 12)),
+        y0=_ptr(y0, keep, (18,)),
+        y=_ptr(y, keep, (12,)),
+        r=_ptr(r, keep, (15,)),
+        gains=_ptr(gains, keep),
+        xf=_ptr(xf, keep, (nx,)),
+        ctrl=_ptr(u, keep, (3,)),
+        log=_ptr(log_out, keep, (9,)),
+        xf_next=_ptr(xf_next, keep, (nx,)),
+        sensordata=_ptr(views["sensordata"], keep, (18,)),
+        spring=_ptr(views["spring"], keep, (model.nv,)),
+        tcp=_ptr(views["tcp"], keep, (3,)),
+        qpos=_ptr(views["qpos"], keep, (model.nq,)),
+        S=_ptr(logs["S"], keep, (n, 18)),
+        L=_ptr(logs["L"], keep, (n, 9)),
+        P=_ptr(logs["P"], keep, (n, model.nv)),
+        TCP=_ptr(logs["TCP"], keep, (n, 3)),
+        Q=_ptr(logs["Q"], keep, (n, model.nq)),
+    )
+    return CompiledCycles(lib, loop, keep)
