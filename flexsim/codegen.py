@@ -44,8 +44,24 @@ CFLAGS = ("-fPIC", "-shared")
 LARGE_CODE = 50_000
 
 
+#: ``FLEXSIM_CODEGEN_OPT=1`` (or 2) compiles large code at that level too: a one-time compile of
+#: one to two minutes per planner kind for about twice as fast planner iterations
+OPT_ENV = "FLEXSIM_CODEGEN_OPT"
+
+
+def _forced_level() -> str | None:
+    v = os.environ.get(OPT_ENV, "").strip()
+    if not v:
+        return None
+    if v not in ("0", "1", "2"):
+        raise ValueError(f"{OPT_ENV} must be 0, 1 or 2 (gcc -O level), got {v!r}")
+    return f"-O{v}"
+
+
 def _opt_level(n_instructions: int) -> str:
-    return "-O0" if n_instructions > LARGE_CODE else "-O1"
+    if n_instructions > LARGE_CODE:
+        return _forced_level() or "-O0"
+    return "-O1"
 
 
 def cache_dir(sub: str = "") -> Path:
@@ -93,7 +109,8 @@ def cached_library(
     library without building anything: for the planners' large derivative code, generating C
     just to hash it took a second or two. A miss calls ``build()`` and compiles."""
     cc = _compiler()
-    lib = cache_dir("codegen") / f"{name}_k{key[:20]}.so"
+    level = _forced_level()
+    lib = cache_dir("codegen") / f"{name}_k{key[:20]}{level or ''}.so"
     if enabled and cc is not None and lib.exists():
         return {n: ca.external(n, str(lib)) for n in names}
     return compile_functions(build(), enabled=enabled, lib_path=lib)

@@ -221,9 +221,9 @@ def _point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
     return [
         ca.Function(f"{name}_g", [u], [ca.cse(rows)]),
         # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
-        # builds for the final multipliers) exists for the compiled function too
+        # builds for the final multipliers) exists for the compiled function too; the NLP's
+        # Jacobian calls the same code (one copy: it is a quarter of the library)
         ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
-        ca.Function(f"{name}_jac", [u], [J]),
         ca.Function(f"{name}_hess", [u, lam], [ca.cse(ca.densify(H))]),
     ]
 
@@ -274,13 +274,16 @@ def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointT
     params = model.params.digest(without=("limits.",))
     key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
     name = f"{problem.kind}_point"
-    names = [f"{name}_g", f"{name}_jac", f"{name}_hess"]
+    names = [f"{name}_g", f"jac_{name}_g", f"{name}_hess"]
 
     def build() -> list[ca.Function]:
         return _point_functions(name, *_point_rows(problem, model))
 
     lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
-    return _PointType(lib[names[0]], lib[names[1]], lib[names[2]], lb, ub, scale)
+    g, jac_g, hess = (lib[n] for n in names)
+    u = ca.MX.sym("u", g.size1_in(0))
+    jac = ca.Function(f"{name}_jac", [u], [jac_g(u, ca.MX.zeros(g.size1_out(0)))])
+    return _PointType(g, jac, hess, lb, ub, scale)
 
 
 def _bounds(

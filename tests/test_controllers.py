@@ -93,3 +93,18 @@ def test_bound_function_matches_a_plain_call() -> None:
     np.testing.assert_allclose(target, np.asarray(ref[0]).ravel(), atol=1e-15)
     with pytest.raises(ValueError, match="contiguous float64"):
         b.bind_output(0, np.zeros(3))
+
+
+def test_codegen_optimisation_level_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    """FLEXSIM_CODEGEN_OPT raises the level of large generated code (the planners' point
+    libraries); small code is always -O1; a bad value is named."""
+    from flexsim import codegen
+
+    monkeypatch.delenv(codegen.OPT_ENV, raising=False)
+    assert codegen._opt_level(10**6) == "-O0"
+    assert codegen._opt_level(100) == "-O1"
+    monkeypatch.setenv(codegen.OPT_ENV, "1")
+    assert codegen._opt_level(10**6) == "-O1"
+    monkeypatch.setenv(codegen.OPT_ENV, "fast")
+    with pytest.raises(ValueError, match=r"FLEXSIM_CODEGEN_OPT must be 0, 1 or 2.*'fast'"):
+        codegen._opt_level(10**6)

@@ -190,6 +190,46 @@ def test_flat_outputs_shapes(model: ReducedModel) -> None:
         model.flat_outputs(np.zeros((4, 3)))
 
 
+def test_repeated_rows_are_evaluated_once_with_the_same_result(
+    model: ReducedModel, line: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A trajectory at rest repeats one sample (settle and hold of a run): flat_outputs and imu
+    evaluate it once and give exactly what a row-by-row evaluation gives."""
+    ref = _reference(line)
+    z = ref.flat_output(np.linspace(0.1, 0.4, 6))
+    zr = np.concatenate([np.repeat(z[:, :1], 4, axis=1), z, np.repeat(z[:, -1:], 5, axis=1)],
+                        axis=1)  # fmt: skip
+    rows: list[int] = []
+    inner = model.flat_compiled
+
+    def counting(*a: np.ndarray) -> list[np.ndarray]:
+        rows.append(len(a[0]))
+        return inner(*a)
+
+    monkeypatch.setitem(model.__dict__, "flat_compiled", counting)  # a frozen dataclass
+    out = model.flat_outputs(zr)
+    assert rows == [6]
+    for i in range(zr.shape[1]):
+        one = model.flat_outputs(zr[:, i])
+        for k, v in out.items():
+            np.testing.assert_array_equal(v[i], one[k])
+    imu = model.imu(zr[0], zr[1], zr[2])
+    for i in (0, 3, 4, 9, 14):
+        one = model.imu(zr[0, i], zr[1, i], zr[2, i])
+        for k, v in imu.items():
+            np.testing.assert_array_equal(v[i], one[k])
+    with pytest.raises(ValueError, match="dq_A must have shape"):
+        model.imu(zr[0], zr[1, :3], zr[2])
+
+
+def test_static_torque_is_the_flat_map_at_rest(model: ReducedModel, line: Path) -> None:
+    q = model.kinematics.ik(line.points(np.linspace(0.0, 1.0, 7)))
+    z = np.stack([q, *np.zeros((4, 7, 3))])
+    np.testing.assert_allclose(model.static_torque(q), model.flat_outputs(z)["Q_A"],
+                               rtol=1e-12, atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(model.static_torque(q)[2], -model.gravity_torque(q[2]))
+
+
 def test_bad_stiffness(params: RobotParams) -> None:
     with pytest.raises(ValueError, match="3 positive stiffnesses"):
         build_reduced_model(params, K=[1.0, -2.0, 3.0])
