@@ -600,8 +600,15 @@ def solve(
     Vn = xs[1 + 4 * d * (N + 1) :].reshape(d, N, order="F") * sc[4][:, None]
     nodes = np.stack([Sn[j * d : (j + 1) * d].T / t_e**j for j in range(4)], axis=1)
     spline = ChainSpline(t_e, nodes, Vn.T / t_e**4)
+    # where the solve time went: CasADi's timers of the derivative callbacks, the rest is IPOPT
+    # itself with MUMPS
+    evals = {
+        k: float(stats.get(f"t_wall_nlp_{k}", 0.0)) for k in ("hess_l", "jac_g", "g", "grad_f")
+    }
+    evals["ipopt_and_linear_solver"] = max(solve_s - sum(evals.values()), 0.0)
     info = {
         "ipopt_status": status, "iterations": iters, "build_s": build_s, "solve_s": solve_s,
+        "eval_s": evals,
         "solution": {"x": xs, "lam_g": np.asarray(sol["lam_g"]).ravel(),
                      "lam_x": np.asarray(sol["lam_x"]).ravel()},
     }  # fmt: skip
@@ -717,7 +724,8 @@ def make_result(
         "kind": problem.kind, "elastic_limits": options.elastic_limits, "N": options.N,
         "t_e": spline.T, "ipopt_status": info["ipopt_status"],
         "iterations": info["iterations"], "build_s": info["build_s"],
-        "solve_s": info["solve_s"], "regularization": options.regularization,
+        "solve_s": info["solve_s"], "eval_s": info.get("eval_s", {}),
+        "regularization": options.regularization,
         "limits": {n: np.asarray(getattr(model.params.limits, n)).tolist() for n in names},
     }  # fmt: skip
     traj = sample_trajectory(model, SplineSource(spline, problem, meta), dt=dt)

@@ -1,0 +1,62 @@
+"""Benchmark: warm start of the time-optimal planners on a changed problem (issue 5: < 1 s).
+
+For PCTOM and PTPTOM (N = 200, elastic bounds): plan with the parameter file's Q_A bound, then
+for each tighter bound plan it cold (the polynomial guess) and warm (from the first solution:
+primal, multipliers, :func:`planners.timeopt.solve`'s warm-start options), interleaved. Prints
+JSON rows {problem, Q_A, start, iterations, solve_s, wall_s, eval_s, t_e} where ``eval_s``
+splits the solve into the compiled derivative callbacks (Hessian, Jacobian, constraints) and
+IPOPT with MUMPS. ``wall_s`` is the whole planner call (build, solve, dense re-check).
+
+Run: ``python benchmarks/bench_warm_start.py [Q_A ...]`` (default 184 183 180 N m; the
+parameter file has 185). ``FLEXSIM_CODEGEN_OPT=1`` measures the -O1 point libraries.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+
+from flexsim.params import load_params, with_overrides
+from flexsim.path import Path
+from flexsim.reduced import ReducedModel, build_reduced_model
+from planners.pctom import plan_pctom
+from planners.ptptom import plan_ptptom
+from planners.timeopt import PlannerOptions, PlanResult
+
+
+def main(bounds: list[float]) -> list[dict[str, object]]:
+    params = load_params()
+    model = build_reduced_model(params)
+    line = Path.from_params(params)
+    kin = model.kinematics
+    q0, q1 = kin.ik(params.path.start), kin.ik(params.path.end)
+    opts = PlannerOptions()
+    planners: dict[str, Callable[..., PlanResult]] = {
+        "pctom": lambda m, **kw: plan_pctom(m, line, opts, **kw),
+        "ptptom": lambda m, **kw: plan_ptptom(m, q0, q1, opts, **kw),
+    }
+    rows: list[dict[str, object]] = []
+    for kind, plan in planners.items():
+        ref = plan(model)  # also compiles the point library on a first run
+        for qa in bounds:
+            changed: ReducedModel = build_reduced_model(
+                with_overrides(params, {"limits.Q_A": [qa] * 3})
+            )
+            for start in ("cold", "warm"):
+                t0 = time.perf_counter()
+                res = plan(changed, warm_start=ref if start == "warm" else None)
+                wall = time.perf_counter() - t0
+                row = {
+                    "problem": kind, "Q_A": qa, "start": start, "iterations": res.iterations,
+                    "solve_s": res.solve_s, "wall_s": wall,
+                    "eval_s": res.trajectory.meta.get("eval_s", {}), "t_e": res.t_e,
+                }  # fmt: skip
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    return rows
+
+
+if __name__ == "__main__":
+    main([float(a) for a in sys.argv[1:]] or [184.0, 183.0, 180.0])
