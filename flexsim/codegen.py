@@ -107,12 +107,21 @@ def cached_library(
     """The compiled functions ``names`` of a library identified by ``key``, a hash the caller
     makes of everything the functions depend on (parameters, source code). A hit loads the
     library without building anything: for the planners' large derivative code, generating C
-    just to hash it took a second or two. A miss calls ``build()`` and compiles."""
+    just to hash it took a second or two. A miss calls ``build()`` and compiles.
+
+    With :data:`OPT_ENV` set the library is built (or found) at that level; without it the
+    most optimised one already in the cache is used (so one run with ``FLEXSIM_CODEGEN_OPT=1``
+    speeds up every later one), else the default -O0 one is built."""
     cc = _compiler()
     level = _forced_level()
-    lib = cache_dir("codegen") / f"{name}_k{key[:20]}{level or ''}.so"
-    if enabled and cc is not None and lib.exists():
-        return {n: ca.external(n, str(lib)) for n in names}
+    base = cache_dir("codegen") / f"{name}_k{key[:20]}"
+    # the default level's file has no suffix (libraries cached before the levels existed)
+    suffix = {None: "", "-O0": ""}.get(level, level)
+    lib = Path(f"{base}{suffix}.so")
+    candidates = [lib] if level else [Path(f"{base}{s}.so") for s in ("-O2", "-O1", "")]
+    hit = next((c for c in candidates if c.exists()), None)
+    if enabled and cc is not None and hit is not None:
+        return {n: ca.external(n, str(hit)) for n in names}
     return compile_functions(build(), enabled=enabled, lib_path=lib)
 
 

@@ -122,8 +122,9 @@ def _library(ctl: ca.Function) -> ctypes.CDLL | None:
 
 
 def _build_library(ctl: ca.Function) -> ctypes.CDLL | None:
-    n_in, n_out = [ctl.size1_in(i) for i in range(4)], [ctl.size1_out(j) for j in range(3)]
-    if ctl.n_in() != 4 or ctl.n_out() != 3 or n_in[:2] != [12, 15] or n_out[:2] != [3, 9]:
+    n_in = [ctl.size1_in(i) for i in range(ctl.n_in())]
+    n_out = [ctl.size1_out(j) for j in range(ctl.n_out())]
+    if len(n_in) != 4 or len(n_out) != 3 or n_in[:2] != [12, 15] or n_out[:2] != [3, 9]:
         raise ValueError(
             f"{ctl.name()}: not a controller step (y 12, r 15, gains, x_f) -> (u_motor 3, "
             f"log 9, x_f_next); got inputs {n_in}, outputs {n_out}"

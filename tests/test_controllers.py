@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -108,3 +110,36 @@ def test_codegen_optimisation_level_from_the_environment(monkeypatch: pytest.Mon
     monkeypatch.setenv(codegen.OPT_ENV, "fast")
     with pytest.raises(ValueError, match=r"FLEXSIM_CODEGEN_OPT must be 0, 1 or 2.*'fast'"):
         codegen._opt_level(10**6)
+
+
+def test_cached_library_prefers_the_optimised_build(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A library built once with FLEXSIM_CODEGEN_OPT=1 is what later runs load."""
+    from flexsim import codegen
+
+    monkeypatch.setenv("FLEXSIM_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 2)
+    builds: list[int] = []
+
+    def build() -> list[ca.Function]:
+        builds.append(1)
+        return [ca.Function("tiny_g", [x], [ca.sin(x) * 60000.0])]
+
+    loaded: list[str] = []
+    real_external = codegen.ca.external
+
+    def external(n: str, path: str) -> ca.Function:
+        loaded.append(path)
+        return real_external(n, path)
+
+    monkeypatch.setattr(codegen.ca, "external", external)
+    monkeypatch.delenv(codegen.OPT_ENV, raising=False)
+    f0 = codegen.cached_library("tiny", "k" * 20, ["tiny_g"], build)["tiny_g"]
+    monkeypatch.setenv(codegen.OPT_ENV, "1")
+    codegen.cached_library("tiny", "k" * 20, ["tiny_g"], build)
+    monkeypatch.delenv(codegen.OPT_ENV)
+    f = codegen.cached_library("tiny", "k" * 20, ["tiny_g"], build)["tiny_g"]
+    assert len(builds) == 2  # -O0 once, -O1 once, then a hit
+    assert loaded[-1].endswith("-O1.so") and not loaded[0].endswith("-O1.so")
+    np.testing.assert_allclose(np.asarray(f([0.1, 0.2])), np.asarray(f0([0.1, 0.2])))

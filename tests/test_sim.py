@@ -240,3 +240,13 @@ def test_run_log_roundtrip_and_rrd(tmp_path: Path, mjcf_runs: dict[str, RunLog],
         )
         assert res.returncode == 0, res.stderr
     assert not list(tmp_path.glob(".*.tmp"))  # atomic: no temp file left behind
+
+
+def test_compiled_loop_rejects_a_function_that_is_not_a_controller_step() -> None:
+    import casadi as ca
+
+    from flexsim.fastloop import _build_library
+
+    x = ca.SX.sym("x", 3)
+    with pytest.raises(ValueError, match=r"not a controller step.*inputs \[3\]"):
+        _build_library(ca.Function("f", [x], [x]))
