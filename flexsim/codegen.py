@@ -145,6 +145,7 @@ def compile_functions(
     what = f"{n_instr} instructions"
     lib = compile_library(name, src, _opt_level(n_instr), lib_path=lib_path, what=what)
     if lib is None:
+        log.warning("%s run in CasADi's virtual machine", ", ".join(f.name() for f in fs))
         return {f.name(): f for f in fs}
     return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
 
