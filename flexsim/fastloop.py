@@ -18,6 +18,7 @@ import ctypes
 import glob
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -27,9 +28,26 @@ from numpy.typing import NDArray
 
 from flexsim.codegen import compile_library, generated_source
 
-__all__ = ["CompiledCycles", "compiled_cycles"]
+__all__ = ["CompiledCycles", "LoopInputs", "compiled_cycles"]
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LoopInputs:
+    """What :func:`flexsim.sim.simulate` hands a plant's compiled loop: the sensor delay in
+    cycles, the reference rows (n, 15), the noise (n, 12) or None, the start sample y0 (18,),
+    the controller's bound buffers (y, r, gains, x_f / u_motor, log, x_f_next) and the (n, 9)
+    controller log."""
+
+    delay: int
+    references: FloatArray
+    noise: FloatArray | None
+    y0: FloatArray
+    inputs: list[FloatArray]
+    outputs: list[FloatArray]
+    log: FloatArray
+
 
 _LOOP_SOURCE = r"""
 /* ---- flexsim: the control loop of flexsim.sim.simulate (appended to the controller) ---- */
@@ -169,31 +187,26 @@ def compiled_cycles(
     ctl: ca.Function,
     model: mujoco.MjModel,
     data: mujoco.MjData,
+    io: LoopInputs,
     *,
     substeps: int,
-    delay: int,
-    references: FloatArray,
-    noise: FloatArray | None,
-    y0: FloatArray,
-    inputs: list[FloatArray],
-    outputs: list[FloatArray],
     views: dict[str, FloatArray],
     logs: dict[str, FloatArray | None],
 ) -> Callable[[int, int], None] | None:
     """The C loop over ``model``/``data`` with the controller ``ctl`` (its CasADi function),
     or None without a C compiler (the caller then runs its Python loop).
 
-    ``inputs``/``outputs`` are the controller's buffers (y, r, gains, x_f / u_motor, log,
-    x_f_next; u_motor is ``data.ctrl``), ``views`` MuJoCo's arrays (sensordata, spring, tcp,
-    qpos), ``logs`` the plant's and the loop's logs (S, L, P, TCP, Q or None)."""
+    ``io`` comes from the simulator (u_motor is bound to ``data.ctrl``), ``views`` are MuJoCo's
+    arrays (sensordata, spring, tcp, qpos), ``logs`` the plant's logs (S, P, TCP, Q or None)."""
     lib = _library(ctl)
     if lib is None:
         return None
     step, forward = _mujoco_functions()
+    references, noise, y0 = io.references, io.noise, io.y0
     n = len(references)
     keep: list[Any] = [model, data]
-    y, r, gains, xf = inputs
-    u, log_out, xf_next = outputs
+    y, r, gains, xf = io.inputs
+    u, log_out, xf_next = io.outputs
     nx = len(xf)
     loop = _Loop(
         model=model._address,
@@ -201,7 +214,7 @@ def compiled_cycles(
         step=step,
         forward=forward,
         substeps=substeps,
-        delay=delay,
+        delay=io.delay,
         nx=nx,
         nv=model.nv,
         nq=model.nq,
@@ -220,7 +233,7 @@ def compiled_cycles(
         tcp=_ptr(views["tcp"], keep, (3,)),
         qpos=_ptr(views["qpos"], keep, (model.nq,)),
         S=_ptr(logs["S"], keep, (n, 18)),
-        L=_ptr(logs["L"], keep, (n, 9)),
+        L=_ptr(io.log, keep, (n, 9)),
         P=_ptr(logs["P"], keep, (n, model.nv)),
         TCP=_ptr(logs["TCP"], keep, (n, 3)),
         Q=_ptr(logs["Q"], keep, (n, model.nq)),

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from controllers.laws import ControlLaw
 from flexsim.codegen import BoundFunction, compile_function
-from flexsim.fastloop import compiled_cycles
+from flexsim.fastloop import LoopInputs, compiled_cycles
 from flexsim.kinematics import UnreachableError
 from flexsim.mjcf import Robot, SimulationUnstableError, single_factorization_model
 from flexsim.reduced import ReducedModel
@@ -159,21 +159,9 @@ class Plant(Protocol):
 
     def describe(self) -> dict[str, Any]: ...
 
-    def compiled_loop(
-        self,
-        ctl: ca.Function,
-        *,
-        delay: int,
-        references: FloatArray,
-        noise: FloatArray | None,
-        y0: FloatArray,
-        inputs: list[FloatArray],
-        outputs: list[FloatArray],
-        log: FloatArray,
-    ) -> Callable[[int, int], None] | None:
+    def compiled_loop(self, ctl: ca.Function, io: LoopInputs) -> Callable[[int, int], None] | None:
         """The loop of :func:`simulate` in C for cycles [k0, k1), after :meth:`start`, or None
-        (then the Python loop runs). ``ctl`` is the controller step, ``inputs``/``outputs``
-        its bound buffers, ``log`` the (n, 9) controller log."""
+        (then the Python loop runs). ``ctl`` is the controller step."""
         ...
 
 
@@ -275,26 +263,13 @@ class MjcfPlant:
             out["qpos"] = self._qpos.copy()
         return out
 
-    def compiled_loop(
-        self,
-        ctl: ca.Function,
-        *,
-        delay: int,
-        references: FloatArray,
-        noise: FloatArray | None,
-        y0: FloatArray,
-        inputs: list[FloatArray],
-        outputs: list[FloatArray],
-        log: FloatArray,
-    ) -> Callable[[int, int], None] | None:
+    def compiled_loop(self, ctl: ca.Function, io: LoopInputs) -> Callable[[int, int], None] | None:
         d = self.data
         return compiled_cycles(
-            ctl, self.model, d, substeps=self.substeps, delay=delay, references=references,
-            noise=noise, y0=y0, inputs=inputs, outputs=outputs,
+            ctl, self.model, d, io, substeps=self.substeps,
             views={"sensordata": d.sensordata, "spring": d.qfrc_spring,
                    "tcp": d.site_xpos[self.robot.site_ids["tcp"]], "qpos": d.qpos},
-            logs={"S": self.samples, "L": log, "P": self._spring, "TCP": self._tcp,
-                  "Q": self._qpos},
+            logs={"S": self.samples, "P": self._spring, "TCP": self._tcp, "Q": self._qpos},
         )  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
@@ -428,7 +403,7 @@ class ReducedPlant:
         out["bending_moment_out"] = np.zeros((len(X), 0))
         return out
 
-    def compiled_loop(self, ctl: ca.Function, **_: Any) -> None:
+    def compiled_loop(self, ctl: ca.Function, io: LoopInputs) -> None:
         return None  # its cycle map is compiled already; the loop around it stays in Python
 
     def describe(self) -> dict[str, Any]:
@@ -499,10 +474,8 @@ def simulate(
         progress(f"simulating {n * T:.2f} s ({n} cycles) of '{law.name}' on the {plant.name} plant")
     cycles = None
     if opt.compiled_loop and model.compiled:
-        cycles = plant.compiled_loop(
-            law.step_function, delay=d, references=R, noise=noise, y0=y0,
-            inputs=step.inputs, outputs=step.outputs, log=L,
-        )  # fmt: skip
+        io = LoopInputs(d, R, noise, y0, step.inputs, step.outputs, L)
+        cycles = plant.compiled_loop(law.step_function, io)
     wall0 = time.perf_counter()
     if cycles is not None:  # the same loop in C (flexsim.fastloop; identical results)
         for k0 in range(0, n, CHECK_EVERY):
@@ -563,6 +536,7 @@ def simulate(
         "realtime_factor": n * T / wall,
         "loop_s": loop,
         "loop_realtime_factor": n * T / loop,
+        "compiled_loop": cycles is not None,
     }
     log.info(
         "%s on %s: %.2f s simulated in %.2f s (%.1fx real time)",

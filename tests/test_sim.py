@@ -157,6 +157,7 @@ def test_compiled_loop_equals_the_python_loop(
     law = make_controller(controller, model)
     opts = [SimOptions(hold=0.2, settle=0.05, compiled_loop=c, **options) for c in (True, False)]
     runs = [simulate(MjcfPlant(robot), law, fig6, o) for o in opts]
+    assert [r.meta["compiled_loop"] for r in runs] == [True, False]  # really two loops
     for k in runs[0].fields:
         np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
     if runs[0].qpos is not None:
