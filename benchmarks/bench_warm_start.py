@@ -2,22 +2,28 @@
 
 For PCTOM and PTPTOM (N = 200, elastic bounds): plan with the parameter file's Q_A bound, then
 for each tighter bound plan it cold (the polynomial guess) and warm (from the first solution:
-primal, multipliers, :func:`planners.timeopt.solve`'s warm-start options), interleaved. Prints
-JSON rows {problem, Q_A, start, iterations, solve_s, wall_s, eval_s, t_e} where ``eval_s``
-splits the solve into the compiled derivative callbacks (Hessian, Jacobian, constraints) and
-IPOPT with MUMPS. ``wall_s`` is the whole planner call (build, solve, dense re-check).
+primal, multipliers, :func:`planners.timeopt.solve`'s warm-start options), interleaved, for
+each compiled-code level asked for. Prints JSON rows {problem, level, Q_A, start, iterations,
+solve_s, wall_s, eval_s, t_e} where ``eval_s`` splits the solve into the compiled derivative
+callbacks (Hessian, Jacobian, constraints) and IPOPT with MUMPS. ``wall_s`` is the whole
+planner call (build, solve, dense re-check).
 
-Run: ``python benchmarks/bench_warm_start.py [Q_A ...]`` (default 184 183 180 N m; the
-parameter file has 185). ``FLEXSIM_CODEGEN_OPT=1`` measures the -O1 point libraries.
+Run: ``python benchmarks/bench_warm_start.py [Q_A ...] [--levels 0 1]`` (default 184 183 180
+N m; the parameter file has 185). ``--levels`` sets ``FLEXSIM_CODEGEN_OPT`` for each row, so
+the -O0 libraries and the -O1 ones (compiled in the background after a first run, or here in
+the foreground if missing) are compared in the same minutes; without it the default lookup
+(the most optimised library in the cache) is measured.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
+import os
 import time
 from collections.abc import Callable
 
+from flexsim.codegen import OPT_ENV
 from flexsim.params import load_params, with_overrides
 from flexsim.path import Path
 from flexsim.reduced import ReducedModel, build_reduced_model
@@ -26,7 +32,7 @@ from planners.ptptom import plan_ptptom
 from planners.timeopt import PlannerOptions, PlanResult
 
 
-def main(bounds: list[float]) -> list[dict[str, object]]:
+def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object]]:
     params = load_params()
     model = build_reduced_model(params)
     line = Path.from_params(params)
@@ -44,19 +50,29 @@ def main(bounds: list[float]) -> list[dict[str, object]]:
             changed: ReducedModel = build_reduced_model(
                 with_overrides(params, {"limits.Q_A": [qa] * 3})
             )
-            for start in ("cold", "warm"):
-                t0 = time.perf_counter()
-                res = plan(changed, warm_start=ref if start == "warm" else None)
-                wall = time.perf_counter() - t0
-                row = {
-                    "problem": kind, "Q_A": qa, "start": start, "iterations": res.iterations,
-                    "solve_s": res.solve_s, "wall_s": wall,
-                    "eval_s": res.trajectory.meta.get("eval_s", {}), "t_e": res.t_e,
-                }  # fmt: skip
-                rows.append(row)
-                print(json.dumps(row), flush=True)
+            for level in levels:
+                if level is None:
+                    os.environ.pop(OPT_ENV, None)
+                else:
+                    os.environ[OPT_ENV] = level
+                for start in ("cold", "warm"):
+                    t0 = time.perf_counter()
+                    res = plan(changed, warm_start=ref if start == "warm" else None)
+                    wall = time.perf_counter() - t0
+                    row = {
+                        "problem": kind, "level": level or "default", "Q_A": qa,
+                        "start": start, "iterations": res.iterations, "solve_s": res.solve_s,
+                        "wall_s": wall, "eval_s": res.trajectory.meta.get("eval_s", {}),
+                        "t_e": res.t_e,
+                    }  # fmt: skip
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
     return rows
 
 
 if __name__ == "__main__":
-    main([float(a) for a in sys.argv[1:]] or [184.0, 183.0, 180.0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("bounds", nargs="*", type=float, default=[184.0, 183.0, 180.0])
+    ap.add_argument("--levels", nargs="+", choices=["0", "1", "2"], default=None)
+    a = ap.parse_args()
+    main(a.bounds, list(a.levels) if a.levels else [None])

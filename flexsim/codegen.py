@@ -12,9 +12,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -28,6 +30,7 @@ __all__ = [
     "cached_library",
     "compile_function",
     "compile_functions",
+    "compile_in_background",
     "compile_library",
     "generated_source",
     "source_digest",
@@ -45,8 +48,13 @@ LARGE_CODE = 50_000
 
 
 #: ``FLEXSIM_CODEGEN_OPT=1`` (or 2) compiles large code at that level too: a one-time compile of
-#: one to two minutes per planner kind for about twice as fast planner iterations
+#: one to two minutes per planner kind for about twice as fast planner iterations. Unset, large
+#: code is compiled at -O0 and an -O1 copy in the background (:func:`compile_in_background`);
+#: ``0`` compiles -O0 only.
 OPT_ENV = "FLEXSIM_CODEGEN_OPT"
+#: a background compile holds this lock file in the cache (one at a time); older than this it
+#: is taken to be left by a killed job
+BACKGROUND_LOCK_S = 3600.0
 
 
 def _forced_level() -> str | None:
@@ -110,8 +118,9 @@ def cached_library(
     just to hash it took a second or two. A miss calls ``build()`` and compiles.
 
     With :data:`OPT_ENV` set the library is built (or found) at that level; without it the
-    most optimised one already in the cache is used (so one run with ``FLEXSIM_CODEGEN_OPT=1``
-    speeds up every later one), else the default -O0 one is built."""
+    most optimised one already in the cache is used, else the default one is built: for large
+    code -O0, with an -O1 copy compiled in the background that later runs load (a copy left
+    pending because another background job was running is started by a later hit)."""
     cc = _compiler()
     level = _forced_level()
     base = cache_dir("codegen") / f"{name}_k{key[:20]}"
@@ -121,6 +130,9 @@ def cached_library(
     candidates = [lib] if level else [Path(f"{base}{s}.so") for s in ("-O2", "-O1", "")]
     hit = next((c for c in candidates if c.exists()), None)
     if enabled and cc is not None and hit is not None:
+        pending = Path(f"{base}-O1.c")  # an -O1 copy still to compile (compile_in_background)
+        if level is None and hit == lib and pending.exists():
+            compile_in_background(pending, Path(f"{base}-O1.so"))
         return {n: ca.external(n, str(hit)) for n in names}
     return compile_functions(build(), enabled=enabled, lib_path=lib)
 
@@ -143,11 +155,55 @@ def compile_functions(
     src = generated_source(fs)
     n_instr = sum(f.n_instructions() for f in fs if f.is_a("SXFunction"))
     what = f"{n_instr} instructions"
-    lib = compile_library(name, src, _opt_level(n_instr), lib_path=lib_path, what=what)
+    opt = _opt_level(n_instr)
+    lib = compile_library(name, src, opt, lib_path=lib_path, what=what)
     if lib is None:
         log.warning("%s run in CasADi's virtual machine", ", ".join(f.name() for f in fs))
         return {f.name(): f for f in fs}
+    if opt == "-O0" and _forced_level() is None and lib_path is not None:
+        compile_in_background(src, lib_path.with_name(f"{lib_path.stem}-O1.so"))
     return {f.name(): ca.external(f.name(), str(lib)) for f in fs}
+
+
+def compile_in_background(src: str | Path, target: Path, opt: str = "-O1") -> bool:
+    """Compile the C source ``src`` (text, or the path of a pending source file) to ``target``
+    in a detached, low-priority process that outlives this one (tiered compilation: large code
+    runs at -O0 now, :func:`cached_library` loads the -O1 library once it is there).
+
+    The source is kept as ``<target stem>.c`` until the job has run, so a run that finds
+    another job going (one at a time: a lock file in the cache) leaves it for a later run.
+    Nothing is half-written: the job compiles to a temporary file and renames it. A failed
+    compile leaves ``<target>.failed`` and is not retried. Returns whether a job was started."""
+    cc = _compiler()
+    failed = target.with_name(target.name + ".failed")
+    pending = target.with_suffix(".c")
+    if cc is None or shutil.which("sh") is None or target.exists() or failed.exists():
+        return False
+    if isinstance(src, str) and not pending.exists():
+        part = pending.with_name(f"{pending.name}.{os.getpid()}.part")
+        part.write_text(src)
+        os.replace(part, pending)
+    lock = target.parent / "background.lock"
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        if time.time() - lock.stat().st_mtime < BACKGROUND_LOCK_S:
+            return False
+        lock.unlink(missing_ok=True)
+        return compile_in_background(pending, target, opt)
+    os.close(fd)
+    tmp = target.with_name(f"{target.stem}.{os.getpid()}.tmp")
+    q = shlex.quote
+    cmd = (f"{q(cc)} {opt} {' '.join(CFLAGS)} {q(str(pending))} -o {q(str(tmp))} -lm "
+           f"&& mv -f {q(str(tmp))} {q(str(target))} || touch {q(str(failed))}; "
+           f"rm -f {q(str(pending))} {q(str(tmp))} {q(str(lock))}")  # fmt: skip
+    nice = "nice -n 10 " if shutil.which("nice") else ""
+    # the shell starts the job in the background and exits at once: nothing for this process
+    # to wait for
+    subprocess.run(["sh", "-c", f"({nice}sh -c {q(cmd)}) >/dev/null 2>&1 &"], check=True)
+    log.info("compiling %s %s in the background (%s=0 turns this off)", target.name, opt,
+             OPT_ENV)  # fmt: skip
+    return True
 
 
 def generated_source(fs: Sequence[ca.Function]) -> str:

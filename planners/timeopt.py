@@ -14,12 +14,13 @@ normalised derivatives s_j = x^(j) t_e^j and control v = x'''' t_e^4:
 
 Path constraints (each normalised by its bound, so in [-1, 1]) are enforced at every node, at
 every interval mid-point, and Q_M (the only one that depends on the control, which jumps at
-the nodes) on both sides of each node. One SX function of a grid point (all bounds), its exact
-Jacobian and the Hessian of lambda^T g are code-generated and compiled once per problem kind and
-model (:mod:`flexsim.codegen`, cached on disk); the NLP's sparse Jacobian and Lagrangian Hessian
-are assembled from these per-point blocks (``P^T blockdiag(H_k) P`` with the constant map P from
-the decision vector to the point inputs) and handed to IPOPT through nlpsol's ``jac_g``,
-``hess_lag`` and ``grad_f`` options.
+the nodes) on both sides of each node, the left side as three more rows of the node's point.
+One SX function of a grid point (all bounds), its exact sparse Jacobian and the Hessian of
+lambda^T g are code-generated and compiled once per problem kind and model
+(:mod:`flexsim.codegen`, cached on disk); the NLP's sparse Jacobian and Lagrangian Hessian are
+constant linear maps of these per-point blocks (``sum_k P_k^T H_k P_k`` with the constant map
+P from the decision vector to the point inputs, :mod:`planners.assembly`) and handed to IPOPT
+through nlpsol's ``jac_g``, ``hess_lag`` and ``grad_f`` options.
 
 Regularisation: where a Q_A or dQ_A bound is active the problem has singular arcs and the
 piecewise-constant control can chatter. The objective adds ``rho / N * sum_k |dv_k|^2``
@@ -47,6 +48,7 @@ from numpy.typing import NDArray
 from flexsim.codegen import cached_library, source_digest
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory
+from planners import assembly
 from planners.polynomial import rest_to_rest_polynomial
 from planners.spline import ChainSpline, chain_matrices
 
@@ -196,8 +198,10 @@ def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
 
 @dataclass(frozen=True)
 class _PointType:
-    """One constraint function of a grid point and its exact derivatives, all (5 d + 1) inputs
-    u = (s_0..s_4, T) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) / du^2.
+    """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
+    u = (s_0..s_4, T, s_4 left) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) /
+    du^2. The rows (:func:`_point_rows`) are the bounded quantities, the problem's extra rows,
+    then Q_M,motor with the control of the interval before the point (a node's left side).
     The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound) normalises them in
     the NLP, so the compiled code does not depend on the bounds."""
 
@@ -214,43 +218,59 @@ class _PointType:
 
 
 def _point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
+    # common terms merged before differentiating: the left-side rows repeat most of the
+    # right-side ones, and each copy would get its own derivative code
+    rows = ca.cse(rows)
     lam = ca.SX.sym("lam", rows.shape[0])
-    J = ca.cse(ca.densify(ca.jacobian(rows, u)))
+    # structural zeros stay out (a point's rows depend on 61 % of its inputs, PTPTOM): fewer
+    # entries to evaluate and a sparser KKT system
+    J = ca.cse(ca.jacobian(rows, u))
     H = ca.hessian(ca.dot(lam, rows), u)[0]
     out = ca.SX.sym("out", rows.shape[0])
     return [
-        ca.Function(f"{name}_g", [u], [ca.cse(rows)]),
+        ca.Function(f"{name}_g", [u], [rows]),
         # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
         # builds for the final multipliers) exists for the compiled function too; the NLP's
         # Jacobian calls the same code (one copy: it is a quarter of the library)
         ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
-        ca.Function(f"{name}_hess", [u, lam], [ca.cse(ca.densify(H))]),
+        ca.Function(f"{name}_hess", [u, lam], [ca.cse(H)]),
     ]
 
 
 def _point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX]:
     """(u, rows): the symbolic point input and its constraint rows (bounded quantities in
-    physical units, then the problem's extra rows)."""
+    physical units, the problem's extra rows, then Q_M,motor on the left side).
+
+    The control jumps at a node, and only Q_M depends on it (affinely, through the fourth
+    derivative), so the left side of a node is three more rows of the same point: one
+    evaluation covers both sides, their common terms computed once (a separate left-side
+    point cost a third of the derivative evaluations)."""
     d = problem.d
-    u = ca.SX.sym("u", 5 * d + 1)
+    u = ca.SX.sym("u", 6 * d + 1)
     T = u[5 * d]
     s = [u[j * d : (j + 1) * d] for j in range(5)]
-    x = [s[j] / T**j for j in range(5)]
-    z = problem.z_of(x)
-    f = dict(zip(("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A"),
-                 model.functions["flat"](*z), strict=True))  # fmt: skip
+    s_left = [*s[:4], u[5 * d + 1 :]]
+    names = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
+    flat = model.functions["flat"]
+
+    def outputs(sj: list[Any]) -> tuple[list[Any], dict[str, Any]]:
+        z = problem.z_of([sj[j] / T**j for j in range(5)])
+        return z, dict(zip(names, flat(*z), strict=True))
+
+    z, f = outputs(s)
     quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
                   "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
     rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES])
     if problem.extra is not None:
         rows = ca.vertcat(rows, problem.extra(s)[0])
-    return u, rows
+    return u, ca.vertcat(rows, outputs(s_left)[1]["Q_M_motor"])
 
 
 def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointType:
     """The constraint rows of one grid point with every bound (one compiled library per problem
-    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, then the
-    problem's extra rows. A solve sets the bounds it does not use to +-inf.
+    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, the
+    problem's extra rows, Q_M,motor on the left side. A solve sets the bounds it does not use
+    to +-inf.
 
     The library is found by a key of the model's parameters, the problem's ``key`` and the
     source of the code that builds the rows, so a cached one loads without building the
@@ -268,6 +288,9 @@ def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointT
         _, elb, eub = problem.extra([ca.SX.sym(f"s{j}", d) for j in range(5)])
         lb, ub = np.concatenate([lb, elb]), np.concatenate([ub, eub])
         scale = np.concatenate([scale, np.ones(len(elb))])
+    # the left side's Q_M,motor
+    lb, ub = np.concatenate([lb, -np.ones(3)]), np.concatenate([ub, np.ones(3)])
+    scale = np.concatenate([scale, 1.0 / _limits(model, ["Q_M_motor"])])
     code = source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, flexsim.reduced,
                          flexsim.kinematics, flexsim.path)  # fmt: skip
     # the bounds only scale the rows (outside the compiled code): changing one recompiles nothing
@@ -287,18 +310,18 @@ def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointT
 
 
 def _bounds(
-    point: _PointType, names: Sequence[str], qm_only: bool, skip: Sequence[str] = ()
+    point: _PointType, names: Sequence[str], left: bool, skip: Sequence[str] = ()
 ) -> tuple[FloatArray, FloatArray]:
-    """Row bounds of a point: the bounds in ``names`` (only Q_M,motor on a node's left side,
-    where only the control differs), +-inf for the others and for those in ``skip``."""
+    """Row bounds of a point: the bounds in ``names``, +-inf for the others and for those in
+    ``skip``; the left side's Q_M,motor rows only if ``left`` (a node between two intervals)."""
     lb, ub = point.lb.copy(), point.ub.copy()
     for k, n in enumerate(BOUND_NAMES):
-        if n not in names or n in skip or (qm_only and n != "Q_M_motor"):
+        if n not in names or n in skip:
             lb[3 * k : 3 * k + 3] = -np.inf
             ub[3 * k : 3 * k + 3] = np.inf
-    if qm_only:
-        lb[3 * len(BOUND_NAMES) :] = -np.inf
-        ub[3 * len(BOUND_NAMES) :] = np.inf
+    if not left:
+        lb[-3:] = -np.inf
+        ub[-3:] = np.inf
     return lb, ub
 
 
@@ -318,6 +341,17 @@ class _Grid:
 
     def iV(self, k: int, i: int) -> int:
         return 1 + 4 * self.d * (self.N + 1) + k * self.d + i
+
+    def split(self, w: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        """(T~, S~ (4 d, N + 1), V~ (d, N)) of a decision vector."""
+        d, N = self.d, self.N
+        nS = 4 * d * (N + 1)
+        return (float(w[0]), w[1 : 1 + nS].reshape(4 * d, N + 1, order="F"),
+                w[1 + nS : 1 + nS + d * N].reshape(d, N, order="F"))  # fmt: skip
+
+    def join(self, T: float, S: FloatArray, V: FloatArray) -> FloatArray:
+        """The decision vector of T~, S~ and V~."""
+        return np.concatenate([[T], S.reshape(-1, order="F"), V.reshape(-1, order="F")])
 
     def linear_constraints(self, x_start: FloatArray, x_end: FloatArray) -> tuple[ca.DM, ca.DM]:
         """Exact chain steps S_k+1 = A S_k + B V_k and the rest conditions, each row divided
@@ -352,18 +386,21 @@ class _Grid:
                     r += 1
         return _sparse(rows, cols, vals, (r, self.nw)), ca.DM(rhs)
 
-    def point_maps(self) -> tuple[ca.DM, ca.DM]:
-        """Constant matrices from w to the stacked point inputs u = (s_0..s_4, T): the full
-        points (node k right side, mid-points, final node) and the left sides of the nodes."""
+    def point_map(self) -> scipy.sparse.csr_matrix:
+        """Constant matrix from w to the stacked point inputs u = (s_0..s_4, T, s_4 left) of
+        the 2 N + 1 points: nodes 0..N-1, interval mid-points, the final node. A node's own
+        control is that of the interval it starts (the final node: the last interval's), its
+        left one that of the interval before (where there is none, its own: the rows are
+        unbounded there)."""
         d, N, sc = self.d, self.N, self.scale
-        nu = 5 * d + 1
+        nu = 6 * d + 1
         Ah, Bh = chain_matrices(0.5 / N)
         I4 = np.eye(4)
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
 
-        Triplets = list[list[Any]]
-
-        def add(pt: int, k: int, c: int, Am: FloatArray, Bm: FloatArray, acc: Triplets) -> None:
-            rows, cols, vals = acc
+        def add(pt: int, k: int, c: int, c_left: int, Am: FloatArray, Bm: FloatArray) -> None:
             base = pt * nu
             for j in range(4):
                 for i in range(d):
@@ -377,26 +414,21 @@ class _Grid:
                         cols.append(self.iV(c, i))
                         vals.append(Bm[j] * sc[4, i])
             for i in range(d):
-                rows.append(base + 4 * d + i)
-                cols.append(self.iV(c, i))
-                vals.append(sc[4, i])
+                rows.extend([base + 4 * d + i, base + 5 * d + 1 + i])
+                cols.extend([self.iV(c, i), self.iV(c_left, i)])
+                vals.extend([sc[4, i], sc[4, i]])
             rows.append(base + 5 * d)
             cols.append(0)
             vals.append(self.T_guess)
 
-        acc_full: Triplets = [[], [], []]
         zero = np.zeros(4)
         for k in range(N):
-            add(k, k, k, I4, zero, acc_full)
+            add(k, k, k, max(k - 1, 0), I4, zero)
         for k in range(N):
-            add(N + k, k, k, Ah, Bh, acc_full)
-        add(2 * N, N, N - 1, I4, zero, acc_full)
-        acc_left: Triplets = [[], [], []]
-        for k in range(1, N):
-            add(k - 1, k, k - 1, I4, zero, acc_left)
-        full = _sparse(acc_full[0], acc_full[1], acc_full[2], (self.n_full * nu, self.nw))
-        left = _sparse(acc_left[0], acc_left[1], acc_left[2], ((N - 1) * nu, self.nw))
-        return full, left
+            add(N + k, k, k, k, Ah, Bh)
+        add(2 * N, N, N - 1, N - 1, I4, zero)
+        m = scipy.sparse.coo_matrix((vals, (rows, cols)), shape=(self.n_full * nu, self.nw))
+        return m.tocsr()
 
     def variation_matrix(self) -> ca.DM:
         """R with (R w) = the differences of the scaled control between neighbouring intervals."""
@@ -413,10 +445,13 @@ class _Grid:
 
 def _sparse(rows: list[int], cols: list[int], vals: list[float], shape: tuple[int, int]) -> ca.DM:
     """A CasADi sparse constant from triplets (duplicates summed)."""
-    m = scipy.sparse.coo_matrix((vals, (rows, cols)), shape=shape).tocsc()
-    m.sum_duplicates()
-    sp = ca.Sparsity(shape[0], shape[1], m.indptr.tolist(), m.indices.tolist())
-    return ca.DM(sp, m.data.tolist())
+    return assembly.to_casadi(scipy.sparse.coo_matrix((vals, (rows, cols)), shape=shape))
+
+
+def _scipy(m: ca.DM) -> scipy.sparse.csc_matrix:
+    sp = m.sparsity()
+    colind, row = sp.get_ccs()
+    return scipy.sparse.csc_matrix((np.asarray(m.nonzeros()), row, colind), shape=m.shape)
 
 
 def solve(
@@ -443,66 +478,51 @@ def solve(
     d, N = problem.d, options.N
     names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
     say(f"{problem.kind}: building the constraint functions (compiled once, then cached)")
-    full = left = _point_type_for(problem, model)
-    lb_full, ub_full = _bounds(full, names, qm_only=False)
-    lb_left, ub_left = _bounds(full, names, qm_only=True)
+    full = _point_type_for(problem, model)
+    lb_node, ub_node = _bounds(full, names, left=True)
+    lb_end, ub_end = _bounds(full, names, left=False)
     # A jerk that is a chain state is linear within an interval: a mid-point bound on it would
     # be implied by the node bounds, and on a jerk-limited arc (u = 0) node, mid-point and
     # next node would be active together with dependent gradients (no LICQ for IPOPT).
     skip_mid = ("d3q_A",) if problem.jerk_is_state else ()
-    lb_mid, ub_mid = _bounds(full, names, qm_only=False, skip=skip_mid)
+    lb_mid, ub_mid = _bounds(full, names, left=False, skip=skip_mid)
     grid = _Grid(d, N, problem.scale, T_guess)
     nw = grid.nw
     x = ca.MX.sym("x", nw)
     p = ca.MX.sym("p", 0)
     lam_f = ca.MX.sym("lam_f")
     D, b = grid.linear_constraints(problem.x_start, problem.x_end)
-    P_full, P_left = grid.point_maps()
-    nu = 5 * d + 1
-    # full points: N right sides of nodes, N mid-points, the final node; then the left sides
-    lbg = np.concatenate([np.zeros(grid.n_lin), np.tile(lb_full, N), np.tile(lb_mid, N),
-                          lb_full, np.tile(lb_left, N - 1)])  # fmt: skip
-    ubg = np.concatenate([np.zeros(grid.n_lin), np.tile(ub_full, N), np.tile(ub_mid, N),
-                          ub_full, np.tile(ub_left, N - 1)])  # fmt: skip
+    P = grid.point_map()
+    nu = 6 * d + 1
+    n_pts = grid.n_full
+    # nodes 0..N-1 (node 0 without a left side), N mid-points, the final node
+    lbg = np.concatenate([np.zeros(grid.n_lin), lb_end, np.tile(lb_node, N - 1),
+                          np.tile(lb_mid, N), lb_end])  # fmt: skip
+    ubg = np.concatenate([np.zeros(grid.n_lin), ub_end, np.tile(ub_node, N - 1),
+                          np.tile(ub_mid, N), ub_end])  # fmt: skip
     # Rows without bounds (the bounds a solve does not use) are left out of the NLP: IPOPT
     # would carry them in its KKT system (a third of the rows for PTPTOM).
     keep = np.flatnonzero(np.isfinite(lbg) | np.isfinite(ubg))
-    E = _sparse(list(range(len(keep))), keep.tolist(), [1.0] * len(keep),
-                (len(keep), len(lbg)))  # fmt: skip
-    lam_g = ca.MX.sym("lam_g", len(keep))
-    lam_all = ca.mtimes(E.T, lam_g)
-
-    def points(P: ca.DM, n: int) -> Any:
-        return ca.reshape(ca.mtimes(P, x), nu, n)
-
-    U_full, U_left = points(P_full, grid.n_full), points(P_left, N - 1)
-    par = ("thread", THREADS) if THREADS > 1 else ("serial",)
-    Sc = ca.diag(ca.DM(full.scale))  # row scaling of a point's rows: 1 / bound
-    G_full = ca.mtimes(Sc, full.g.map(grid.n_full, *par)(U_full))
-    G_left = ca.mtimes(Sc, left.g.map(N - 1, *par)(U_left))
-    g_expr = ca.mtimes(E, ca.vertcat(ca.mtimes(D, x) - b, ca.vec(G_full), ca.vec(G_left)))
-
-    def blockdiag(blocks: Any, width: int) -> Any:
-        return ca.diagcat(*ca.horzsplit(blocks, width))
-
-    J_expr = ca.mtimes(E, ca.vertcat(
-        D,
-        ca.mtimes(blockdiag(ca.mtimes(Sc, full.jac.map(grid.n_full, *par)(U_full)), nu), P_full),
-        ca.mtimes(blockdiag(ca.mtimes(Sc, left.jac.map(N - 1, *par)(U_left)), nu), P_left),
-    ))  # fmt: skip
-    o1, o2 = grid.n_lin, grid.n_lin + full.m * grid.n_full
-    # lam^T (scale * g) = (scale * lam)^T g: the compiled Hessian takes scaled multipliers
-    L_full = ca.mtimes(Sc, ca.reshape(lam_all[o1:o2], full.m, grid.n_full))
-    L_left = ca.mtimes(Sc, ca.reshape(lam_all[o2:], left.m, N - 1))
+    kept_pts = keep[keep >= grid.n_lin] - grid.n_lin
+    row_of = np.full(n_pts * full.m, -1, dtype=np.int64)
+    row_of[kept_pts] = np.arange(kept_pts.size)
+    n_rows = kept_pts.size
+    # the compiled rows are physical; each is divided by its bound (full.scale) in these maps
+    select = assembly.row_selection(row_of, full.m, full.scale, n_rows)
+    jac_map = assembly.jacobian_map(P, full.jac.sparsity_out(0), row_of, full.scale, n_rows)
     Rm = grid.variation_matrix()
     Hf = 2.0 * options.regularization / N * ca.mtimes(Rm.T, Rm)
-    H_full = full.hess.map(grid.n_full, *par)(U_full, L_full)
-    H_left = left.hess.map(N - 1, *par)(U_left, L_left)
-    H_expr = (
-        lam_f * Hf
-        + ca.mtimes([P_full.T, blockdiag(H_full, nu), P_full])
-        + ca.mtimes([P_left.T, blockdiag(H_left, nu), P_left])
-    )
+    hess_map = assembly.hessian_map(P, full.hess.sparsity_out(0), _scipy(Hf))
+    lam_g = ca.MX.sym("lam_g", len(keep))
+    U = ca.reshape(ca.mtimes(assembly.to_casadi(P), x), nu, n_pts)
+    par = ("thread", THREADS) if THREADS > 1 else ("serial",)
+    G = full.g.map(n_pts, *par)(U)
+    g_expr = ca.vertcat(ca.mtimes(D, x) - b, ca.mtimes(assembly.to_casadi(select), ca.vec(G)))
+    J_expr = ca.vertcat(D, jac_map.apply(full.jac.map(n_pts, *par)(U).nz[:]))
+    # lam^T (scale * g) = (scale * lam)^T g: the compiled Hessian takes scaled multipliers
+    L = ca.reshape(ca.mtimes(assembly.to_casadi(select.T), lam_g[grid.n_lin :]), full.m, n_pts)
+    H_pts = full.hess.map(n_pts, *par)(U, L)
+    H_expr = hess_map.apply(ca.vertcat(H_pts.nz[:], lam_f))
     e0 = np.zeros(nw)
     e0[0] = 1.0
     f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
@@ -529,7 +549,7 @@ def solve(
         # exact derivatives assembled from the compiled per-point blocks (module doc)
         "jac_g": ca.Function("nlp_jac_g", [x, p], [g_expr, J_expr], ["x", "p"],
                              ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H_expr)],
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H_expr],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         "grad_f": ca.Function("nlp_grad_f", [x, p], [f_expr, grad_expr], ["x", "p"],
                               ["f", "grad_f_x"]),
@@ -550,7 +570,6 @@ def solve(
     w = x  # the decision vector
     n_dyn = grid.n_lin
     sc = problem.scale
-    n_full = grid.n_full
     lbx = -np.inf * np.ones(w.shape[0])
     ubx = np.inf * np.ones(w.shape[0])
     lbx[0] = 1e-3  # positive duration
@@ -559,8 +578,8 @@ def solve(
         and warm_start.solution["lam_g"].shape[0] == len(lbg)
     )
     if warm_start is not None and same_nlp:
-        x0 = warm_start.solution["x"].copy()
-        x0[0] = warm_start.t_e / T_guess  # the time variable is scaled by this solve's guess
+        _, S0, V0 = grid.split(warm_start.solution["x"])
+        x0 = grid.join(warm_start.t_e / T_guess, S0, V0)  # T is scaled by this solve's guess
         extra = {"lam_g0": warm_start.solution["lam_g"], "lam_x0": warm_start.solution["lam_x"]}
     else:
         tau_nodes = np.linspace(0.0, 1.0, N + 1)
@@ -576,7 +595,7 @@ def solve(
         S0 = (sn[:4] / sc[:4, None, :]).transpose(0, 2, 1).reshape(4 * d, N + 1)
         V0 = (sv / sc[4]).T
         T0 = 1.0 if initial is None else initial.T / T_guess
-        x0 = np.concatenate([[T0], S0.reshape(-1, order="F"), V0.reshape(-1, order="F")])
+        x0 = grid.join(T0, S0, V0)
         extra = {}
     say(f"{problem.kind}: solving with IPOPT")
     t1 = time.perf_counter()
@@ -590,14 +609,15 @@ def solve(
     if status != "Solve_Succeeded":
         viol = np.maximum(gval - ubg, lbg - gval)
         i = int(np.argmax(viol))
-        where = _describe_row(int(keep[i]), n_dyn, n_full, N, full.m)
+        where = _describe_row(int(keep[i]), n_dyn, N, full.m)
         raise PlanningError(
             f"{problem.kind}: IPOPT did not converge: status {status} after {iters} iterations; "
             f"most violated constraint {where} by {viol[i]:.3g} (normalised by its bound)"
         )
-    t_e = float(T_guess * xs[0])
-    Sn = xs[1 : 1 + 4 * d * (N + 1)].reshape(4 * d, N + 1, order="F") * sc[:4].reshape(-1)[:, None]
-    Vn = xs[1 + 4 * d * (N + 1) :].reshape(d, N, order="F") * sc[4][:, None]
+    T_s, S_s, V_s = grid.split(xs)
+    t_e = T_guess * T_s
+    Sn = S_s * sc[:4].reshape(-1)[:, None]
+    Vn = V_s * sc[4][:, None]
     nodes = np.stack([Sn[j * d : (j + 1) * d].T / t_e**j for j in range(4)], axis=1)
     spline = ChainSpline(t_e, nodes, Vn.T / t_e**4)
     # where the solve time went: CasADi's timers of the derivative callbacks, the rest is IPOPT
@@ -615,19 +635,16 @@ def solve(
     return t_e, spline, info
 
 
-def _describe_row(i: int, n_lin: int, n_full: int, N: int, per_point: int) -> str:
+def _describe_row(i: int, n_lin: int, N: int, per_point: int) -> str:
     """Human-readable name of constraint row ``i``."""
     labels = [f"{n}[{a}]" for n in BOUND_NAMES for a in range(3)]
     if i < n_lin:
         return "dynamics or boundary condition"
-    i -= n_lin
-    if i < n_full * per_point:
-        pt, row = divmod(i, per_point)
-        where = (f"node {pt}" if pt < N else f"mid-point of interval {pt - N}"
-                 if pt < 2 * N else "final node")  # fmt: skip
-    else:
-        pt, row = divmod(i - n_full * per_point, per_point)
-        where = f"left side of node {pt + 1}"
+    pt, row = divmod(i - n_lin, per_point)
+    where = (f"node {pt}" if pt < N else f"mid-point of interval {pt - N}"
+             if pt < 2 * N else "final node")  # fmt: skip
+    if row >= per_point - 3:
+        return f"Q_M_motor[{row - per_point + 3}] at the left side of {where}"
     return f"{labels[row] if row < len(labels) else 'dsigma >= 0'} at {where}"
 
 

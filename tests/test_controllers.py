@@ -113,7 +113,7 @@ def test_codegen_optimisation_level_from_the_environment(monkeypatch: pytest.Mon
 
 
 def test_cached_library_prefers_the_optimised_build(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, loaded_libraries: list[str]
 ) -> None:
     """A library built once with FLEXSIM_CODEGEN_OPT=1 is what later runs load."""
     from flexsim import codegen
@@ -126,14 +126,7 @@ def test_cached_library_prefers_the_optimised_build(
         builds.append(1)
         return [ca.Function("tiny_g", [x], [ca.sin(x) * 60000.0])]
 
-    loaded: list[str] = []
-    real_external = codegen.ca.external
-
-    def external(n: str, path: str) -> ca.Function:
-        loaded.append(path)
-        return real_external(n, path)
-
-    monkeypatch.setattr(codegen.ca, "external", external)
+    loaded = loaded_libraries
     monkeypatch.delenv(codegen.OPT_ENV, raising=False)
     f0 = codegen.cached_library("tiny", "k" * 20, ["tiny_g"], build)["tiny_g"]
     monkeypatch.setenv(codegen.OPT_ENV, "1")
