@@ -131,8 +131,11 @@ def cached_library(
     hit = next((c for c in candidates if c.exists()), None)
     if enabled and cc is not None and hit is not None:
         pending = Path(f"{base}-O1.c")  # an -O1 copy still to compile (compile_in_background)
-        if level is None and hit == lib and pending.exists():
-            compile_in_background(pending, Path(f"{base}-O1.so"))
+        if level is None and pending.exists():
+            if hit == lib:
+                compile_in_background(pending, Path(f"{base}-O1.so"))
+            else:  # an optimised library is there already (built in the foreground)
+                pending.unlink(missing_ok=True)
         return {n: ca.external(n, str(hit)) for n in names}
     return compile_functions(build(), enabled=enabled, lib_path=lib)
 
@@ -200,7 +203,7 @@ def compile_in_background(src: str | Path, target: Path, opt: str = "-O1") -> bo
     nice = "nice -n 10 " if shutil.which("nice") else ""
     # the shell starts the job in the background and exits at once: nothing for this process
     # to wait for
-    subprocess.run(["sh", "-c", f"({nice}sh -c {q(cmd)}) >/dev/null 2>&1 &"], check=True)
+    subprocess.run(["sh", "-c", f"({nice}sh -c {q(cmd)}) </dev/null >/dev/null 2>&1 &"], check=True)
     log.info("compiling %s %s in the background (%s=0 turns this off)", target.name, opt,
              OPT_ENV)  # fmt: skip
     return True

@@ -100,3 +100,22 @@ def test_a_copy_left_pending_is_started_by_a_later_run(
     lock.unlink()  # that job ended
     codegen.cached_library("tiny", "p" * 20, ["tiny_g"], lambda: [_tiny()])
     assert _wait_for(Path(f"{base}-O1.so"))
+
+
+def test_a_pending_copy_is_dropped_once_an_optimised_library_exists(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FLEXSIM_CACHE", str(tmp_path))
+    monkeypatch.setattr(codegen, "_opt_level", lambda n: "-O0")
+    folder = tmp_path / "codegen"
+    folder.mkdir()
+    (folder / "background.lock").touch()  # another job is running: the copy stays pending
+    monkeypatch.delenv(codegen.OPT_ENV, raising=False)
+    codegen.cached_library("tiny", "q" * 20, ["tiny_g"], lambda: [_tiny()])
+    pending = folder / f"tiny_k{'q' * 20}-O1.c"
+    assert pending.exists()
+    monkeypatch.setenv(codegen.OPT_ENV, "1")  # -O1 built in the foreground
+    codegen.cached_library("tiny", "q" * 20, ["tiny_g"], lambda: [_tiny()])
+    monkeypatch.delenv(codegen.OPT_ENV)
+    codegen.cached_library("tiny", "q" * 20, ["tiny_g"], lambda: [_tiny()])
+    assert not pending.exists()
