@@ -1,15 +1,17 @@
 """Benchmark: warm start of the time-optimal planners on a changed problem (issue 5: < 1 s).
 
 For PCTOM and PTPTOM (N = 200, elastic bounds): plan with the parameter file's Q_A bound, then
-for each tighter bound plan it cold (the polynomial guess) and warm (from the first solution:
-primal, multipliers, :func:`planners.timeopt.solve`'s warm-start options), interleaved, for
-each compiled-code level asked for. Prints JSON rows {problem, level, Q_A, start, iterations,
-solve_s, wall_s, eval_s, t_e} where ``eval_s`` splits the solve into the compiled derivative
-callbacks (Hessian, Jacobian, constraints) and IPOPT with MUMPS. ``wall_s`` is the whole
+for each changed bound plan it cold (the polynomial guess), warm with every constraint row
+("warm_all": primal, multipliers, :func:`planners.timeopt.solve`'s warm-start options) and warm
+with the rows near their bounds only ("warm": the default, ``PlannerOptions.screen_margin``),
+interleaved, for each compiled-code level asked for. Prints JSON rows {problem, level, Q_A,
+start, iterations, rows, solve_s, wall_s, eval_s, t_e} where ``rows`` is the NLP's constraint
+count per round, ``eval_s`` splits the (last round's) solve into the compiled derivative
+callbacks (Hessian, Jacobian, constraints) and IPOPT with MUMPS, and ``wall_s`` is the whole
 planner call (build, solve, dense re-check).
 
-Run: ``python benchmarks/bench_warm_start.py [Q_A ...] [--levels 0 1]`` (default 184 183 180
-N m; the parameter file has 185). ``--levels`` sets ``FLEXSIM_CODEGEN_OPT`` for each row, so
+Run: ``python benchmarks/bench_warm_start.py [Q_A ...] [--levels 0 1]`` (default 184 180 170
+190 N m; the parameter file has 185). ``--levels`` sets ``FLEXSIM_CODEGEN_OPT`` for each row, so
 the -O0 libraries and the -O1 ones (compiled in the background after a first run, or here in
 the foreground if missing) are compared in the same minutes; without it the default lookup
 (the most optimised library in the cache) is measured.
@@ -38,14 +40,15 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
     line = Path.from_params(params)
     kin = model.kinematics
     q0, q1 = kin.ik(params.path.start), kin.ik(params.path.end)
-    opts = PlannerOptions()
+    starts = {"cold": PlannerOptions(), "warm_all": PlannerOptions(screen_margin=None),
+              "warm": PlannerOptions()}  # fmt: skip
     planners: dict[str, Callable[..., PlanResult]] = {
-        "pctom": lambda m, **kw: plan_pctom(m, line, opts, **kw),
-        "ptptom": lambda m, **kw: plan_ptptom(m, q0, q1, opts, **kw),
+        "pctom": lambda m, o, **kw: plan_pctom(m, line, o, **kw),
+        "ptptom": lambda m, o, **kw: plan_ptptom(m, q0, q1, o, **kw),
     }
     rows: list[dict[str, object]] = []
     for kind, plan in planners.items():
-        ref = plan(model)  # also compiles the point library on a first run
+        ref = plan(model, starts["cold"])  # also compiles the point library on a first run
         for qa in bounds:
             changed: ReducedModel = build_reduced_model(
                 with_overrides(params, {"limits.Q_A": [qa] * 3})
@@ -55,13 +58,15 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
                     os.environ.pop(OPT_ENV, None)
                 else:
                     os.environ[OPT_ENV] = level
-                for start in ("cold", "warm"):
+                for start, opts in starts.items():
                     t0 = time.perf_counter()
-                    res = plan(changed, warm_start=ref if start == "warm" else None)
+                    res = plan(changed, opts, warm_start=None if start == "cold" else ref)
                     wall = time.perf_counter() - t0
                     row = {
                         "problem": kind, "level": level or "default", "Q_A": qa,
-                        "start": start, "iterations": res.iterations, "solve_s": res.solve_s,
+                        "start": start, "iterations": res.iterations,
+                        "rows": [r["rows"] for r in res.trajectory.meta["screen"]],
+                        "solve_s": res.solve_s,
                         "wall_s": wall, "eval_s": res.trajectory.meta.get("eval_s", {}),
                         "t_e": res.t_e,
                     }  # fmt: skip
@@ -72,7 +77,7 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("bounds", nargs="*", type=float, default=[184.0, 183.0, 180.0])
+    ap.add_argument("bounds", nargs="*", type=float, default=[184.0, 180.0, 170.0, 190.0])
     ap.add_argument("--levels", nargs="+", choices=["0", "1", "2"], default=None)
     a = ap.parse_args()
     main(a.bounds, list(a.levels) if a.levels else [None])

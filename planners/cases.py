@@ -78,14 +78,17 @@ def _code_digest() -> str:
     import flexsim.path
     import flexsim.reduced
     import flexsim.trajectory
+    import planners.assembly
     import planners.pctom
+    import planners.points
     import planners.polynomial
     import planners.ptptom
     import planners.spline
     import planners.timeopt
 
     return source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, planners.timeopt,
-                         planners.spline, planners.polynomial, flexsim.reduced,
+                         planners.points, planners.assembly, planners.spline,
+                         planners.polynomial, flexsim.reduced,
                          flexsim.kinematics, flexsim.path, flexsim.trajectory)  # fmt: skip
 
 

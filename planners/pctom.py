@@ -30,6 +30,7 @@ from planners.timeopt import (
     minimal_polynomial_duration,
     poly_guess,
     solve_refined,
+    usable_warm_start,
 )
 
 __all__ = ["pctom_problem", "plan_pctom"]
@@ -108,6 +109,7 @@ def plan_pctom(
     names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
     check_static_feasibility(model, path, options.elastic_limits)
     problem = pctom_problem(path)
+    warm_start = usable_warm_start(warm_start, problem.kind, options)
     T_guess = warm_start.t_e if warm_start is not None else minimal_polynomial_duration(
         model, lambda T: PathPolynomial(path, T).flat_output(np.linspace(0, T, 801)), names
     )  # fmt: skip

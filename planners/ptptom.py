@@ -26,6 +26,7 @@ from planners.timeopt import (
     make_result,
     minimal_polynomial_duration,
     solve_refined,
+    usable_warm_start,
 )
 
 __all__ = ["plan_ptptom", "ptptom_problem"]
@@ -94,6 +95,7 @@ def plan_ptptom(
     options = options or PlannerOptions()
     names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
     problem = ptptom_problem(q_start, q_end)
+    warm_start = usable_warm_start(warm_start, problem.kind, options)
     if warm_start is not None:
         T_guess = warm_start.t_e
     else:

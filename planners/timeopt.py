@@ -17,24 +17,28 @@ every interval mid-point, and Q_M (the only one that depends on the control, whi
 the nodes) on both sides of each node, the left side as three more rows of the node's point.
 One SX function of a grid point (all bounds), its exact sparse Jacobian and the Hessian of
 lambda^T g are code-generated and compiled once per problem kind and model
-(:mod:`flexsim.codegen`, cached on disk); the NLP's sparse Jacobian and Lagrangian Hessian are
-constant linear maps of these per-point blocks (``sum_k P_k^T H_k P_k`` with the constant map
-P from the decision vector to the point inputs, :mod:`planners.assembly`) and handed to IPOPT
-through nlpsol's ``jac_g``, ``hess_lag`` and ``grad_f`` options.
+(:mod:`planners.points`, cached on disk by :mod:`flexsim.codegen`); the NLP's sparse Jacobian
+and Lagrangian Hessian are constant linear maps of these per-point blocks
+(``sum_k P_k^T H_k P_k`` with the constant map P from the decision vector to the point inputs,
+:mod:`planners.assembly`) and handed to IPOPT through nlpsol's ``jac_g``, ``hess_lag`` and
+``grad_f`` options.
 
 Regularisation: where a Q_A or dQ_A bound is active the problem has singular arcs and the
 piecewise-constant control can chatter. The objective adds ``rho / N * sum_k |dv_k|^2``
 (variation of the scaled control between intervals); at the default rho = 1e-6 it changes t_e by
 less than 0.02 % (measured at N = 100); :func:`chattering` counts the remaining sign changes.
+
+Warm start: from an earlier solution of the same NLP (:func:`usable_warm_start`), primal and
+dual, with only the bound rows near their bounds there (``PlannerOptions.screen_margin``; a
+smaller KKT system for IPOPT and MUMPS, which were half of an iteration's time), every row
+checked at the solution (:func:`solve`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
-import hashlib
 import logging
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,10 +49,10 @@ import numpy as np
 import scipy.sparse
 from numpy.typing import NDArray
 
-from flexsim.codegen import cached_library, source_digest
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory
 from planners import assembly
+from planners.points import BOUND_NAMES, ELASTIC, PointType, point_bounds, point_type_for
 from planners.polynomial import rest_to_rest_polynomial
 from planners.spline import ChainSpline, chain_matrices
 
@@ -66,14 +70,14 @@ __all__ = [
     "make_result",
     "solve",
     "solve_refined",
+    "usable_warm_start",
 ]
 
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Index = int | IntArray
 
-#: the bounded quantities, in the order of the constraint rows of one point
-BOUND_NAMES = ("Q_M_motor", "dq_M", "d3q_A", "Q_A", "dQ_A")
-ELASTIC = ("Q_A", "dQ_A")
 #: threads for the per-point constraint, Jacobian and Hessian blocks (CasADi map "thread")
 THREADS = 2
 #: magnitude of the normalised derivatives of the degree-9 reference, used as scales
@@ -107,6 +111,9 @@ class PlannerOptions:
             each stage started from the previous solution (exactly representable on the finer
             grid, a piecewise-constant control stays piecewise constant). None: solve at N
             from the polynomial guess directly.
+        screen_margin: a warm start solves first with only the bound rows within this
+            distance of their bounds at the earlier solution (rows normalised by their
+            bounds, so 0.5: at more than half the bound); None: every row.
         ipopt: further IPOPT options (override the defaults).
     """
 
@@ -116,6 +123,7 @@ class PlannerOptions:
     tol: float = 1e-8
     max_iter: int = 1000
     coarse_N: int | None = None
+    screen_margin: float | None = 0.5
     ipopt: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -125,6 +133,8 @@ class PlannerOptions:
             raise ValueError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
         if self.regularization < 0:
             raise ValueError(f"regularization must be >= 0, got {self.regularization}")
+        if self.screen_margin is not None and not self.screen_margin > 0:
+            raise ValueError(f"screen_margin must be > 0 or None, got {self.screen_margin!r}")
 
 
 @dataclass(frozen=True)
@@ -143,7 +153,7 @@ class PlanResult:
     violations_pct: dict[str, float]  # worst dense-grid excess over each bound, % of the bound
     boundary_error: float  # worst deviation from the boundary conditions
     path_deviation_m: float  # PCTOM: worst TCP distance from the path (0 for PTPTOM)
-    solution: dict[str, FloatArray]  # x, lam_g, lam_x for a warm start
+    solution: dict[str, FloatArray]  # x, lam_g (all rows), lam_x, bounded (NLP rows): warm start
     options: PlannerOptions
     problem: TimeOptimalProblem = field(repr=False, compare=False)
 
@@ -187,142 +197,8 @@ class TimeOptimalProblem:
     scale: FloatArray
     guess: Callable[[FloatArray], FloatArray]
     extra: Callable[[list[Any]], tuple[Any, FloatArray, FloatArray]] | None = None
-    jerk_is_state: bool = False  # the jerk is a chain state (PTPTOM): see _bounds
+    jerk_is_state: bool = False  # the jerk is a chain state (PTPTOM): see _row_bounds
     key: str = ""  # identifies z_of and extra (e.g. the path) for the compiled-code cache
-
-
-def _limits(model: ReducedModel, names: Sequence[str]) -> FloatArray:
-    lim = model.params.limits
-    return np.concatenate([np.asarray(getattr(lim, n), dtype=float) for n in names])
-
-
-@dataclass(frozen=True)
-class _PointType:
-    """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
-    u = (s_0..s_4, T, s_4 left) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) /
-    du^2. The rows (:func:`_point_rows`) are the bounded quantities, the problem's extra rows,
-    then Q_M,motor with the control of the interval before the point (a node's left side).
-    The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound) normalises them in
-    the NLP, so the compiled code does not depend on the bounds."""
-
-    g: ca.Function
-    jac: ca.Function
-    hess: ca.Function
-    lb: FloatArray
-    ub: FloatArray
-    scale: FloatArray
-
-    @property
-    def m(self) -> int:
-        return int(self.g.size1_out(0))
-
-
-def _point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
-    # common terms merged before differentiating: the left-side rows repeat most of the
-    # right-side ones, and each copy would get its own derivative code
-    rows = ca.cse(rows)
-    lam = ca.SX.sym("lam", rows.shape[0])
-    # structural zeros stay out (a point's rows depend on 61 % of its inputs, PTPTOM): fewer
-    # entries to evaluate and a sparser KKT system
-    J = ca.cse(ca.jacobian(rows, u))
-    H = ca.hessian(ca.dot(lam, rows), u)[0]
-    out = ca.SX.sym("out", rows.shape[0])
-    return [
-        ca.Function(f"{name}_g", [u], [rows]),
-        # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
-        # builds for the final multipliers) exists for the compiled function too; the NLP's
-        # Jacobian calls the same code (one copy: it is a quarter of the library)
-        ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
-        ca.Function(f"{name}_hess", [u, lam], [ca.cse(H)]),
-    ]
-
-
-def _point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX]:
-    """(u, rows): the symbolic point input and its constraint rows (bounded quantities in
-    physical units, the problem's extra rows, then Q_M,motor on the left side).
-
-    The control jumps at a node, and only Q_M depends on it (affinely, through the fourth
-    derivative), so the left side of a node is three more rows of the same point: one
-    evaluation covers both sides, their common terms computed once (a separate left-side
-    point cost a third of the derivative evaluations)."""
-    d = problem.d
-    u = ca.SX.sym("u", 6 * d + 1)
-    T = u[5 * d]
-    s = [u[j * d : (j + 1) * d] for j in range(5)]
-    s_left = [*s[:4], u[5 * d + 1 :]]
-    names = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
-    flat = model.functions["flat"]
-
-    def outputs(sj: list[Any]) -> tuple[list[Any], dict[str, Any]]:
-        z = problem.z_of([sj[j] / T**j for j in range(5)])
-        return z, dict(zip(names, flat(*z), strict=True))
-
-    z, f = outputs(s)
-    quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
-                  "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
-    rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES])
-    if problem.extra is not None:
-        rows = ca.vertcat(rows, problem.extra(s)[0])
-    return u, ca.vertcat(rows, outputs(s_left)[1]["Q_M_motor"])
-
-
-def _point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> _PointType:
-    """The constraint rows of one grid point with every bound (one compiled library per problem
-    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, the
-    problem's extra rows, Q_M,motor on the left side. A solve sets the bounds it does not use
-    to +-inf.
-
-    The library is found by a key of the model's parameters, the problem's ``key`` and the
-    source of the code that builds the rows, so a cached one loads without building the
-    symbolic derivatives (about 2 s)."""
-    import flexsim.kinematics
-    import flexsim.path
-    import flexsim.reduced
-    import planners.pctom
-    import planners.ptptom
-
-    d = problem.d
-    lb, ub = -np.ones(3 * len(BOUND_NAMES)), np.ones(3 * len(BOUND_NAMES))
-    scale = 1.0 / _limits(model, BOUND_NAMES)
-    if problem.extra is not None:
-        _, elb, eub = problem.extra([ca.SX.sym(f"s{j}", d) for j in range(5)])
-        lb, ub = np.concatenate([lb, elb]), np.concatenate([ub, eub])
-        scale = np.concatenate([scale, np.ones(len(elb))])
-    # the left side's Q_M,motor
-    lb, ub = np.concatenate([lb, -np.ones(3)]), np.concatenate([ub, np.ones(3)])
-    scale = np.concatenate([scale, 1.0 / _limits(model, ["Q_M_motor"])])
-    code = source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, flexsim.reduced,
-                         flexsim.kinematics, flexsim.path)  # fmt: skip
-    # the bounds only scale the rows (outside the compiled code): changing one recompiles nothing
-    params = model.params.digest(without=("limits.",))
-    key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
-    name = f"{problem.kind}_point"
-    names = [f"{name}_g", f"jac_{name}_g", f"{name}_hess"]
-
-    def build() -> list[ca.Function]:
-        return _point_functions(name, *_point_rows(problem, model))
-
-    lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
-    g, jac_g, hess = (lib[n] for n in names)
-    u = ca.MX.sym("u", g.size1_in(0))
-    jac = ca.Function(f"{name}_jac", [u], [jac_g(u, ca.MX.zeros(g.size1_out(0)))])
-    return _PointType(g, jac, hess, lb, ub, scale)
-
-
-def _bounds(
-    point: _PointType, names: Sequence[str], left: bool, skip: Sequence[str] = ()
-) -> tuple[FloatArray, FloatArray]:
-    """Row bounds of a point: the bounds in ``names``, +-inf for the others and for those in
-    ``skip``; the left side's Q_M,motor rows only if ``left`` (a node between two intervals)."""
-    lb, ub = point.lb.copy(), point.ub.copy()
-    for k, n in enumerate(BOUND_NAMES):
-        if n not in names or n in skip:
-            lb[3 * k : 3 * k + 3] = -np.inf
-            ub[3 * k : 3 * k + 3] = np.inf
-    if not left:
-        lb[-3:] = -np.inf
-        ub[-3:] = np.inf
-    return lb, ub
 
 
 class _Grid:
@@ -336,10 +212,12 @@ class _Grid:
         self.n_full = 2 * N + 1
         self.n_lin = 4 * d * N + 8 * d
 
-    def iS(self, k: int, j: int, i: int) -> int:
+    def iS(self, k: Index, j: Index, i: Index) -> Any:
+        """Position of S_k[j d + i] in w (integers or integer arrays)."""
         return 1 + k * 4 * self.d + j * self.d + i
 
-    def iV(self, k: int, i: int) -> int:
+    def iV(self, k: Index, i: Index) -> Any:
+        """Position of V_k[i] in w (integers or integer arrays)."""
         return 1 + 4 * self.d * (self.N + 1) + k * self.d + i
 
     def split(self, w: FloatArray) -> tuple[float, FloatArray, FloatArray]:
@@ -358,33 +236,31 @@ class _Grid:
         by the scale of its state component."""
         d, N, sc = self.d, self.N, self.scale
         A, B = chain_matrices(1.0 / N)
-        rows, cols, vals, rhs = [], [], [], []
-        r = 0
-        for k in range(N):
-            for j in range(4):
-                for i in range(d):
-                    for jj in range(4):
-                        if A[j, jj] != 0.0:
-                            rows.append(r)
-                            cols.append(self.iS(k, jj, i))
-                            vals.append(A[j, jj] * sc[jj, i] / sc[j, i])
-                    rows.append(r)
-                    cols.append(self.iV(k, i))
-                    vals.append(B[j] * sc[4, i] / sc[j, i])
-                    rows.append(r)
-                    cols.append(self.iS(k + 1, j, i))
-                    vals.append(-1.0)
-                    rhs.append(0.0)
-                    r += 1
-        for k, target in ((0, x_start), (N, x_end)):
-            for j in range(4):
-                for i in range(d):
-                    rows.append(r)
-                    cols.append(self.iS(k, j, i))
-                    vals.append(1.0)
-                    rhs.append(float(target[j, i]) / sc[j, i])
-                    r += 1
-        return _sparse(rows, cols, vals, (r, self.nw)), ca.DM(rhs)
+        # one row per (interval k, derivative j, component i), in this order
+        k, j, i = (a.ravel() for a in np.meshgrid(np.arange(N), np.arange(4), np.arange(d),
+                                                  indexing="ij"))  # fmt: skip
+        r = np.arange(k.size)
+        rows, cols, vals = [], [], []
+        for jj in range(4):
+            on = A[j, jj] != 0.0
+            rows.append(r[on])
+            cols.append(self.iS(k[on], jj, i[on]))
+            vals.append(A[j[on], jj] * sc[jj, i[on]] / sc[j[on], i[on]])
+        rows += [r, r]
+        cols += [self.iV(k, i), self.iS(k + 1, j, i)]
+        vals += [B[j] * sc[4, i] / sc[j, i], -np.ones(r.size)]
+        rhs = [np.zeros(r.size)]
+        jb, ib = (a.ravel() for a in np.meshgrid(np.arange(4), np.arange(d), indexing="ij"))
+        for e, (node, target) in enumerate(((0, x_start), (N, x_end))):
+            rows.append(r.size + e * 4 * d + np.arange(4 * d))
+            cols.append(self.iS(node, jb, ib))
+            vals.append(np.ones(4 * d))
+            rhs.append(np.asarray(target, dtype=float)[jb, ib] / sc[jb, ib])
+        m = scipy.sparse.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(r.size + 8 * d, self.nw),
+        )
+        return assembly.to_casadi(m), ca.DM(np.concatenate(rhs))
 
     def point_map(self) -> scipy.sparse.csr_matrix:
         """Constant matrix from w to the stacked point inputs u = (s_0..s_4, T, s_4 left) of
@@ -395,39 +271,38 @@ class _Grid:
         d, N, sc = self.d, self.N, self.scale
         nu = 6 * d + 1
         Ah, Bh = chain_matrices(0.5 / N)
-        I4 = np.eye(4)
-        rows: list[int] = []
-        cols: list[int] = []
-        vals: list[float] = []
+        I4, zero = np.eye(4), np.zeros(4)
+        n = np.arange(N)
+        last = np.array([N - 1])
+        # (points, their state node, control, left control, state and control weights)
+        groups = [(n, n, n, np.maximum(n - 1, 0), I4, zero),
+                  (N + n, n, n, n, Ah, Bh),
+                  (np.array([2 * N]), np.array([N]), last, last, I4, zero)]  # fmt: skip
+        rows: list[IntArray] = []
+        cols: list[IntArray] = []
+        vals: list[FloatArray] = []
 
-        def add(pt: int, k: int, c: int, c_left: int, Am: FloatArray, Bm: FloatArray) -> None:
+        def add(r: IntArray, c: IntArray, v: float) -> None:
+            rows.append(r)
+            cols.append(c)
+            vals.append(np.full(r.size, v))
+
+        for pt, k, c, c_left, Am, Bm in groups:
             base = pt * nu
-            for j in range(4):
-                for i in range(d):
+            for i in range(d):
+                for j in range(4):
                     for jj in range(4):
                         if Am[j, jj] != 0.0:
-                            rows.append(base + j * d + i)
-                            cols.append(self.iS(k, jj, i))
-                            vals.append(Am[j, jj] * sc[jj, i])
+                            add(base + j * d + i, self.iS(k, jj, i), Am[j, jj] * sc[jj, i])
                     if Bm[j] != 0.0:
-                        rows.append(base + j * d + i)
-                        cols.append(self.iV(c, i))
-                        vals.append(Bm[j] * sc[4, i])
-            for i in range(d):
-                rows.extend([base + 4 * d + i, base + 5 * d + 1 + i])
-                cols.extend([self.iV(c, i), self.iV(c_left, i)])
-                vals.extend([sc[4, i], sc[4, i]])
-            rows.append(base + 5 * d)
-            cols.append(0)
-            vals.append(self.T_guess)
-
-        zero = np.zeros(4)
-        for k in range(N):
-            add(k, k, k, max(k - 1, 0), I4, zero)
-        for k in range(N):
-            add(N + k, k, k, k, Ah, Bh)
-        add(2 * N, N, N - 1, N - 1, I4, zero)
-        m = scipy.sparse.coo_matrix((vals, (rows, cols)), shape=(self.n_full * nu, self.nw))
+                        add(base + j * d + i, self.iV(c, i), Bm[j] * sc[4, i])
+                add(base + 4 * d + i, self.iV(c, i), sc[4, i])
+                add(base + 5 * d + 1 + i, self.iV(c_left, i), sc[4, i])
+            add(base + 5 * d, np.zeros(pt.size, dtype=np.int64), self.T_guess)
+        m = scipy.sparse.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(self.n_full * nu, self.nw),
+        )
         return m.tocsr()
 
     def variation_matrix(self) -> ca.DM:
@@ -454,55 +329,84 @@ def _scipy(m: ca.DM) -> scipy.sparse.csc_matrix:
     return scipy.sparse.csc_matrix((np.asarray(m.nonzeros()), row, colind), shape=m.shape)
 
 
-def solve(
-    problem: TimeOptimalProblem,
-    model: ReducedModel,
-    options: PlannerOptions,
-    *,
-    T_guess: float,
-    warm_start: PlanResult | None = None,
-    initial: ChainSpline | None = None,
-    progress: Callable[[str], None] | None = None,
-) -> tuple[float, ChainSpline, dict[str, Any]]:
-    """Transcribe and solve; returns (t_e, chain spline, solver info).
+@dataclass(frozen=True)
+class _Rows:
+    """All constraint rows of a transcription: the linear ones (dynamics, rest), then ``m``
+    rows per grid point, with their bounds (+-inf where a solve does not use a bound)."""
 
-    The initial guess is ``warm_start`` (same N: primal and dual), else ``initial`` (a chain of
-    any N, sampled on this grid), else the problem's polynomial guess.
+    n_lin: int
+    m: int
+    lb: FloatArray
+    ub: FloatArray
+    screenable: NDArray[np.bool_]  # rows a warm start may leave out while far from the bound
 
-    Raises:
-        PlanningError: IPOPT did not reach "Solve_Succeeded" ("Solved_To_Acceptable_Level"
-            counts as a failure), naming the most violated constraint.
-    """
-    say = progress or (lambda msg: log.info("%s", msg))
-    t0 = time.perf_counter()
-    d, N = problem.d, options.N
-    names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
-    say(f"{problem.kind}: building the constraint functions (compiled once, then cached)")
-    full = _point_type_for(problem, model)
-    lb_node, ub_node = _bounds(full, names, left=True)
-    lb_end, ub_end = _bounds(full, names, left=False)
+    @property
+    def bounded(self) -> IntArray:
+        """Rows with a finite bound: an NLP carries only these (a third of the point rows are
+        unbounded for PTPTOM, and IPOPT would keep them all in its KKT system)."""
+        return np.flatnonzero(np.isfinite(self.lb) | np.isfinite(self.ub))
+
+    def near(self, values: FloatArray, margin: float) -> IntArray:
+        """Bounded rows whose ``values`` are within ``margin`` of a bound (or beyond), and every
+        row that is not screenable."""
+        gap = np.minimum(self.ub - values, values - self.lb)
+        gap[~self.screenable] = -np.inf
+        return np.intersect1d(self.bounded, np.flatnonzero(gap < margin))
+
+
+def _row_bounds(full: PointType, names: Sequence[str], grid: _Grid,
+                jerk_is_state: bool) -> _Rows:  # fmt: skip
+    N = grid.N
+    lb_node, ub_node = point_bounds(full, names, left=True)
+    lb_end, ub_end = point_bounds(full, names, left=False)
     # A jerk that is a chain state is linear within an interval: a mid-point bound on it would
     # be implied by the node bounds, and on a jerk-limited arc (u = 0) node, mid-point and
     # next node would be active together with dependent gradients (no LICQ for IPOPT).
-    skip_mid = ("d3q_A",) if problem.jerk_is_state else ()
-    lb_mid, ub_mid = _bounds(full, names, left=False, skip=skip_mid)
-    grid = _Grid(d, N, problem.scale, T_guess)
-    nw = grid.nw
+    lb_mid, ub_mid = point_bounds(full, names, left=False, skip=("d3q_A",) if jerk_is_state else ())
+    # nodes 0..N-1 (node 0 without a left side), N mid-points, the final node
+    lb = np.concatenate([np.zeros(grid.n_lin), lb_end, np.tile(lb_node, N - 1),
+                         np.tile(lb_mid, N), lb_end])  # fmt: skip
+    ub = np.concatenate([np.zeros(grid.n_lin), ub_end, np.tile(ub_node, N - 1),
+                         np.tile(ub_mid, N), ub_end])  # fmt: skip
+    # dQ_A is never left out: between a 185 and a 180 N m bound on Q_A its active arcs moved
+    # (PTPTOM: a node at 4 % of the bound before, at the bound after), the others' did not
+    per_point = np.ones(full.m, dtype=bool)
+    k = BOUND_NAMES.index("dQ_A")
+    per_point[3 * k : 3 * k + 3] = False
+    screenable = np.concatenate([np.zeros(grid.n_lin, dtype=bool), np.tile(per_point, grid.n_full)])
+    return _Rows(grid.n_lin, full.m, lb, ub, screenable)
+
+
+def _row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
+                w: FloatArray) -> FloatArray:  # fmt: skip
+    """Every constraint row at the decision vector ``w``, the point rows divided by their
+    bounds (as in the NLP)."""
+    nu = full.g.size1_in(0)
+    n_pts = P.shape[0] // nu
+    U = (P @ w).reshape(n_pts, nu).T
+    G = np.asarray(full.g.map(n_pts)(ca.DM(U))) * full.scale[:, None]
+    lin = np.asarray(ca.mtimes(D, ca.DM(w)) - b).ravel()
+    return np.concatenate([lin, G.T.ravel()])
+
+
+def _nlp_solver(
+    full: PointType,
+    grid: _Grid,
+    P: scipy.sparse.csr_matrix,
+    D: ca.DM,
+    b: ca.DM,
+    keep: IntArray,
+    options: PlannerOptions,
+    warm: bool,
+) -> ca.Function:
+    """The IPOPT solver of the NLP with the constraint rows ``keep`` (indices into all rows,
+    the linear ones first), its derivatives assembled from the compiled point blocks."""
+    N, nw, d = grid.N, grid.nw, grid.d
     x = ca.MX.sym("x", nw)
     p = ca.MX.sym("p", 0)
     lam_f = ca.MX.sym("lam_f")
-    D, b = grid.linear_constraints(problem.x_start, problem.x_end)
-    P = grid.point_map()
     nu = 6 * d + 1
     n_pts = grid.n_full
-    # nodes 0..N-1 (node 0 without a left side), N mid-points, the final node
-    lbg = np.concatenate([np.zeros(grid.n_lin), lb_end, np.tile(lb_node, N - 1),
-                          np.tile(lb_mid, N), lb_end])  # fmt: skip
-    ubg = np.concatenate([np.zeros(grid.n_lin), ub_end, np.tile(ub_node, N - 1),
-                          np.tile(ub_mid, N), ub_end])  # fmt: skip
-    # Rows without bounds (the bounds a solve does not use) are left out of the NLP: IPOPT
-    # would carry them in its KKT system (a third of the rows for PTPTOM).
-    keep = np.flatnonzero(np.isfinite(lbg) | np.isfinite(ubg))
     kept_pts = keep[keep >= grid.n_lin] - grid.n_lin
     row_of = np.full(n_pts * full.m, -1, dtype=np.int64)
     row_of[kept_pts] = np.arange(kept_pts.size)
@@ -527,7 +431,6 @@ def solve(
     e0[0] = 1.0
     f_expr = x[0] + options.regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
     grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
-    lbg, ubg = lbg[keep], ubg[keep]
     ipopt_opts: dict[str, Any] = {
         "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -555,82 +458,173 @@ def solve(
                               ["f", "grad_f_x"]),
         **{k if k.startswith("ipopt.") else f"ipopt.{k}": v for k, v in options.ipopt.items()},
     }  # fmt: skip
-    if warm_start is not None:
+    if warm:
         # measured on a 2.7 % tighter Q_A bound (session 3): 19-21 iterations from the earlier
         # solution against 25-26 cold; mu_init = 1e-9 re-solves an unchanged problem in 2-7
         # iterations but took 35-170 on the changed one
-        warm = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-6}  # fmt: skip
+        warm_opts = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                     "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-6}  # fmt: skip
         user = {k if k.startswith("ipopt.") else f"ipopt.{k}" for k in options.ipopt}
-        ipopt_opts.update({k: v for k, v in warm.items() if k not in user})
-    say(f"{problem.kind}: building the NLP (N = {N}, {nw} variables, {g_expr.shape[0]} "
-        "constraints)")  # fmt: skip
-    solver = ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
-    build_s = time.perf_counter() - t0
-    w = x  # the decision vector
-    n_dyn = grid.n_lin
-    sc = problem.scale
-    lbx = -np.inf * np.ones(w.shape[0])
-    ubx = np.inf * np.ones(w.shape[0])
-    lbx[0] = 1e-3  # positive duration
-    same_nlp = warm_start is not None and (
-        warm_start.solution["x"].shape[0] == w.shape[0]
-        and warm_start.solution["lam_g"].shape[0] == len(lbg)
-    )
-    if warm_start is not None and same_nlp:
-        _, S0, V0 = grid.split(warm_start.solution["x"])
-        x0 = grid.join(warm_start.t_e / T_guess, S0, V0)  # T is scaled by this solve's guess
-        extra = {"lam_g0": warm_start.solution["lam_g"], "lam_x0": warm_start.solution["lam_x"]}
+        ipopt_opts.update({k: v for k, v in warm_opts.items() if k not in user})
+    return ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
+
+
+def usable_warm_start(
+    warm_start: PlanResult | None, kind: str, options: PlannerOptions
+) -> PlanResult | None:
+    """``warm_start`` if it solved the same NLP (problem kind, N, the bounds in use), else None
+    (the solve starts cold, and its duration guess is not taken from the other problem). See
+    :func:`_initial_point` for what a warm start from another NLP cost."""
+    if warm_start is None:
+        return None
+    o = warm_start.options
+    if warm_start.kind == kind and o.N == options.N and o.elastic_limits == options.elastic_limits:
+        return warm_start
+    log.info("%s: the warm start is of another problem (%s, N = %d, elastic bounds %s): "
+             "starting cold", kind, warm_start.kind, o.N, o.elastic_limits)  # fmt: skip
+    return None
+
+
+def _initial_point(
+    problem: TimeOptimalProblem,
+    grid: _Grid,
+    bounded: IntArray,
+    warm_start: PlanResult | None,
+    initial: ChainSpline | None,
+) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+    """(x0, lam_g0 over all rows, lam_x0): the earlier solution if it is of the same NLP (grid
+    and bounded rows), else the chain ``initial`` sampled on the grid, else the problem's
+    polynomial guess (no duals). (From the solution without the elastic bounds, a warm start
+    with them took 116-167 iterations against 25-26 cold, the other way 950-1080 against
+    27-34: a different NLP starts cold.)"""
+    d, N, sc, T_guess = grid.d, grid.N, problem.scale, grid.T_guess
+    if warm_start is not None:
+        sol = warm_start.solution
+        if sol["x"].shape[0] == grid.nw and np.array_equal(sol["bounded"], bounded):
+            _, S0, V0 = grid.split(sol["x"])
+            # T is scaled by this solve's guess
+            return grid.join(warm_start.t_e / T_guess, S0, V0), sol["lam_g"], sol["lam_x"]
+    tau_nodes = np.linspace(0.0, 1.0, N + 1)
+    tau_mid = (np.arange(N) + 0.5) / N
+    if initial is not None:
+        Ti = initial.T
+        powers = Ti ** np.arange(5)[:, None, None]
+        sn = initial.derivatives(tau_nodes * Ti) * powers
+        sv = (initial.derivatives(tau_mid * Ti) * powers)[4]
     else:
-        tau_nodes = np.linspace(0.0, 1.0, N + 1)
-        tau_mid = (np.arange(N) + 0.5) / N
-        if initial is not None:
-            Ti = initial.T
-            powers = Ti ** np.arange(5)[:, None, None]
-            sn = initial.derivatives(tau_nodes * Ti) * powers
-            sv = (initial.derivatives(tau_mid * Ti) * powers)[4]
-        else:
-            sn = problem.guess(tau_nodes)  # (5, N+1, d)
-            sv = problem.guess(tau_mid)[4]  # (N, d)
-        S0 = (sn[:4] / sc[:4, None, :]).transpose(0, 2, 1).reshape(4 * d, N + 1)
-        V0 = (sv / sc[4]).T
-        T0 = 1.0 if initial is None else initial.T / T_guess
-        x0 = grid.join(T0, S0, V0)
-        extra = {}
-    say(f"{problem.kind}: solving with IPOPT")
-    t1 = time.perf_counter()
-    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **extra)
-    solve_s = time.perf_counter() - t1
-    stats = solver.stats()
-    status = str(stats["return_status"])
-    iters = int(stats["iter_count"])
-    xs = np.asarray(sol["x"]).ravel()
-    gval = np.asarray(sol["g"]).ravel()
-    if status != "Solve_Succeeded":
-        viol = np.maximum(gval - ubg, lbg - gval)
-        i = int(np.argmax(viol))
-        where = _describe_row(int(keep[i]), n_dyn, N, full.m)
-        raise PlanningError(
-            f"{problem.kind}: IPOPT did not converge: status {status} after {iters} iterations; "
-            f"most violated constraint {where} by {viol[i]:.3g} (normalised by its bound)"
-        )
+        sn = problem.guess(tau_nodes)  # (5, N+1, d)
+        sv = problem.guess(tau_mid)[4]  # (N, d)
+    S0 = (sn[:4] / sc[:4, None, :]).transpose(0, 2, 1).reshape(4 * d, N + 1)
+    V0 = (sv / sc[4]).T
+    T0 = 1.0 if initial is None else initial.T / T_guess
+    return grid.join(T0, S0, V0), None, None
+
+
+def solve(
+    problem: TimeOptimalProblem,
+    model: ReducedModel,
+    options: PlannerOptions,
+    *,
+    T_guess: float,
+    warm_start: PlanResult | None = None,
+    initial: ChainSpline | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[float, ChainSpline, dict[str, Any]]:
+    """Transcribe and solve; returns (t_e, chain spline, solver info).
+
+    The initial guess is ``warm_start`` (same N: primal and dual), else ``initial`` (a chain of
+    any N, sampled on this grid), else the problem's polynomial guess.
+
+    A warm start solves with the bound rows near their bounds at the earlier solution only
+    (``options.screen_margin``); the solution is then checked against every row, and if one
+    left out is violated, the warm start is solved again with every row (``info["screen"]``:
+    rows and iterations of each round).
+
+    Raises:
+        PlanningError: IPOPT did not reach "Solve_Succeeded" ("Solved_To_Acceptable_Level"
+            counts as a failure), naming the most violated constraint.
+    """
+    say = progress or (lambda msg: log.info("%s", msg))
+    t0 = time.perf_counter()
+    d, N = problem.d, options.N
+    names = [n for n in BOUND_NAMES if options.elastic_limits or n not in ELASTIC]
+    say(f"{problem.kind}: building the constraint functions (compiled once, then cached)")
+    full = point_type_for(problem, model)
+    grid = _Grid(d, N, problem.scale, T_guess)
+    rows = _row_bounds(full, names, grid, problem.jerk_is_state)
+    D, b = grid.linear_constraints(problem.x_start, problem.x_end)
+    P = grid.point_map()
+    bounded = rows.bounded
+    x0, lam0, lamx0 = _initial_point(problem, grid, bounded, warm_start, initial)
+    keep = bounded
+    if lam0 is not None and options.screen_margin is not None:
+        keep = rows.near(_row_values(full, P, D, b, x0), options.screen_margin)
+    lbx = -np.inf * np.ones(grid.nw)
+    ubx = np.inf * np.ones(grid.nw)
+    lbx[0] = 1e-3  # positive duration
+    build_s = solve_s = 0.0
+    iters = 0
+    rounds = []
+    while True:
+        say(f"{problem.kind}: building the NLP (N = {N}, {grid.nw} variables, {keep.size} of "
+            f"{bounded.size} constraints)")  # fmt: skip
+        solver = _nlp_solver(full, grid, P, D, b, keep, options, warm=lam0 is not None)
+        t1 = time.perf_counter()
+        build_s += t1 - t0
+        say(f"{problem.kind}: solving with IPOPT")
+        duals: dict[str, FloatArray] = {}
+        if lam0 is not None and lamx0 is not None:
+            duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
+        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=rows.lb[keep], ubg=rows.ub[keep], **duals)
+        t0 = time.perf_counter()
+        last_s = t0 - t1
+        solve_s += last_s
+        stats = solver.stats()
+        status = str(stats["return_status"])
+        iters += int(stats["iter_count"])
+        xs = np.asarray(sol["x"]).ravel()
+        if status != "Solve_Succeeded":
+            gval = np.asarray(sol["g"]).ravel()
+            viol = np.maximum(gval - rows.ub[keep], rows.lb[keep] - gval)
+            i = int(np.argmax(viol))
+            where = _describe_row(int(keep[i]), grid.n_lin, N, full.m)
+            raise PlanningError(
+                f"{problem.kind}: IPOPT did not converge: status {status} after {iters} "
+                f"iterations; most violated constraint {where} by {viol[i]:.3g} (normalised "
+                "by its bound)"
+            )
+        lam = np.zeros(rows.lb.size)
+        lam[keep] = np.asarray(sol["lam_g"]).ravel()
+        lamx = np.asarray(sol["lam_x"]).ravel()
+        rounds.append({"rows": int(keep.size), "iterations": int(stats["iter_count"])})
+        if keep.size == bounded.size:
+            break
+        # every row left out must hold at the solution (IPOPT's own tolerance on the others)
+        values = _row_values(full, P, D, b, xs)
+        left_out = np.setdiff1d(bounded, keep)
+        excess = np.maximum(values - rows.ub, rows.lb - values)[left_out]
+        if np.max(excess) <= 0.0:
+            break
+        # again with every row from the warm start: from this solution, which violates the
+        # rows left out, IPOPT took hundreds of iterations where the problems were far apart
+        keep = bounded
     T_s, S_s, V_s = grid.split(xs)
+    sc = problem.scale
     t_e = T_guess * T_s
     Sn = S_s * sc[:4].reshape(-1)[:, None]
     Vn = V_s * sc[4][:, None]
     nodes = np.stack([Sn[j * d : (j + 1) * d].T / t_e**j for j in range(4)], axis=1)
     spline = ChainSpline(t_e, nodes, Vn.T / t_e**4)
-    # where the solve time went: CasADi's timers of the derivative callbacks, the rest is IPOPT
-    # itself with MUMPS
+    # where the (last round's) solve time went: CasADi's timers of the derivative callbacks,
+    # the rest is IPOPT itself with MUMPS
     evals = {
         k: float(stats.get(f"t_wall_nlp_{k}", 0.0)) for k in ("hess_l", "jac_g", "g", "grad_f")
     }
-    evals["ipopt_and_linear_solver"] = max(solve_s - sum(evals.values()), 0.0)
+    evals["ipopt_and_linear_solver"] = max(last_s - sum(evals.values()), 0.0)
     info = {
         "ipopt_status": status, "iterations": iters, "build_s": build_s, "solve_s": solve_s,
-        "eval_s": evals,
-        "solution": {"x": xs, "lam_g": np.asarray(sol["lam_g"]).ravel(),
-                     "lam_x": np.asarray(sol["lam_x"]).ravel()},
+        "eval_s": evals, "screen": rounds,
+        "solution": {"x": xs, "lam_g": lam, "lam_x": lamx, "bounded": bounded},
     }  # fmt: skip
     return t_e, spline, info
 
@@ -742,6 +736,7 @@ def make_result(
         "t_e": spline.T, "ipopt_status": info["ipopt_status"],
         "iterations": info["iterations"], "build_s": info["build_s"],
         "solve_s": info["solve_s"], "eval_s": info.get("eval_s", {}),
+        "screen": info.get("screen", []),
         "regularization": options.regularization,
         "limits": {n: np.asarray(getattr(model.params.limits, n)).tolist() for n in names},
     }  # fmt: skip

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from flexsim.params import RobotParams, with_overrides
 from flexsim.path import Path
 from flexsim.reduced import ReducedModel, build_reduced_model
+from planners import points, timeopt
 from planners.pctom import pctom_problem, plan_pctom
 from planners.ptptom import plan_ptptom
 from planners.spline import ChainSpline
 from planners.timeopt import (
+    BOUND_NAMES,
     InfeasibleProblemError,
     PlannerOptions,
     PlanningError,
@@ -59,6 +63,39 @@ def test_chain_spline_is_exact() -> None:
     left, right = spl.derivatives(k - 1e-12), spl.derivatives(k + 1e-12)
     np.testing.assert_allclose(left[:4], right[:4], atol=1e-9)
     np.testing.assert_allclose(spl.derivatives([0.0])[:4, 0], x0, atol=1e-15)
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_transcription_maps_sample_the_chain_exactly(d: int) -> None:
+    """The dynamics rows hold for an exact chain, and the point map gives its normalised
+    derivatives at the nodes and mid-points, the duration and both controls of each node."""
+    rng = np.random.default_rng(d)
+    N, T, T_guess = 9, 0.8, 0.5
+    scale = rng.uniform(0.5, 2.0, size=(5, d))
+    spl = ChainSpline.from_controls(T, rng.normal(size=(4, d)), rng.normal(size=(N, d)))
+    powers = T ** np.arange(5)[:, None, None]
+
+    def normalised(tau: np.ndarray) -> np.ndarray:
+        return spl.derivatives(tau * T) * powers  # (5, n, d)
+
+    sn = normalised(np.linspace(0.0, 1.0, N + 1))
+    grid = timeopt._Grid(d, N, scale, T_guess)
+    S = (sn[:4] / scale[:4, None, :]).transpose(0, 2, 1).reshape(4 * d, N + 1)
+    v = spl.u * T**4  # normalised control per interval (N, d)
+    w = grid.join(T / T_guess, S, (v / scale[4]).T)
+    D, b = grid.linear_constraints(sn[:4, 0], sn[:4, -1])
+    np.testing.assert_allclose(np.asarray(D @ ca.DM(w) - b).ravel(), 0.0, atol=1e-12)
+    U = (grid.point_map() @ w).reshape(2 * N + 1, 6 * d + 1)
+    mid = normalised((np.arange(N) + 0.5) / N)
+    k = np.arange(N)
+    expect_s = np.concatenate([sn[:4, :N], mid[:4], sn[:4, N:]], axis=1)  # (4, 2N+1, d)
+    control = np.concatenate([v, v, v[-1:]])
+    left = np.concatenate([v[np.maximum(k - 1, 0)], v, v[-1:]])
+    for j in range(4):
+        np.testing.assert_allclose(U[:, j * d : (j + 1) * d], expect_s[j], atol=1e-12)
+    np.testing.assert_allclose(U[:, 4 * d : 5 * d], control, atol=1e-12)
+    np.testing.assert_allclose(U[:, 5 * d], T, atol=1e-15)
+    np.testing.assert_allclose(U[:, 5 * d + 1 :], left, atol=1e-12)
 
 
 def _check_solution(res: PlanResult) -> None:
@@ -116,11 +153,75 @@ def test_warm_start_on_a_changed_bound(model: ReducedModel, line: Path,
     _check_solution(warm)
 
 
+def _tighter(model: ReducedModel) -> ReducedModel:
+    return build_reduced_model(with_overrides(model.params, {"limits.Q_A": [180.0] * 3}))
+
+
+def test_screened_warm_start_reaches_the_full_optimum(
+    model: ReducedModel, ends: tuple[np.ndarray, np.ndarray], fast_plans: dict[str, PlanResult]
+) -> None:
+    """A warm start solves with the rows near their bounds only (PlannerOptions.screen_margin):
+    same optimum as with every row, in a smaller NLP, and every row holds."""
+    ref = fast_plans["ptptom_elastic"]
+    tighter = _tighter(model)
+    screened = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    rows = [r.trajectory.meta["screen"] for r in (screened, every)]
+    assert len(rows[0]) == 1 and len(rows[1]) == 1  # one round each
+    assert rows[0][0]["rows"] < 0.8 * rows[1][0]["rows"]
+    assert screened.t_e == pytest.approx(every.t_e, rel=1e-6)
+    _check_solution(screened)
+
+
+def test_screening_adds_a_row_it_left_out_and_that_binds(
+    model: ReducedModel,
+    ends: tuple[np.ndarray, np.ndarray],
+    fast_plans: dict[str, PlanResult],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A first round that leaves out rows that bind at the optimum (here: every Q_A row, which
+    the tighter bound makes active) is caught by the check of every row and solved again with
+    every row."""
+    original = timeopt._Rows.near
+    calls: list[int] = []
+    qa = BOUND_NAMES.index("Q_A")
+
+    def near(self: Any, values: np.ndarray, margin: float) -> np.ndarray:
+        out = original(self, values, margin)
+        calls.append(out.size)
+        if len(calls) == 1:
+            in_point = (out - self.n_lin) % self.m
+            out = out[(out < self.n_lin) | (in_point < 3 * qa) | (in_point >= 3 * qa + 3)]
+        return out
+
+    monkeypatch.setattr(timeopt._Rows, "near", near)
+    ref = fast_plans["ptptom_elastic"]
+    tighter = _tighter(model)
+    res = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    rounds = res.trajectory.meta["screen"]
+    assert len(rounds) == 2 and len(calls) == 1
+    assert res.iterations == sum(r["iterations"] for r in rounds)
+    monkeypatch.undo()
+    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"] > rounds[0]["rows"]
+    assert res.t_e == pytest.approx(every.t_e, rel=1e-6)
+    _check_solution(res)
+
+
+def test_a_warm_start_from_another_nlp_starts_cold(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
+    """Without the elastic bounds the NLP has other rows: its solution is no warm start for
+    the problem with them (it took 4-6x the cold iterations), so the solve starts cold."""
+    ref = fast_plans["pctom_elastic"]
+    res = plan_pctom(model, line, ref.options, warm_start=fast_plans["pctom_none"])
+    assert res.iterations == ref.iterations and res.t_e == pytest.approx(ref.t_e, rel=1e-12)
+
+
 def test_compiled_rows_do_not_depend_on_the_bounds(
     model: ReducedModel, line: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Changing a bound reuses the compiled point library; changing the robot does not."""
-    import planners.timeopt as timeopt
 
     keys: list[str] = []
 
@@ -131,12 +232,12 @@ def test_compiled_rows_do_not_depend_on_the_bounds(
         keys.append(key)
         raise Looked  # the key is all this test needs: nothing is built or compiled
 
-    monkeypatch.setattr(timeopt, "cached_library", spy)
+    monkeypatch.setattr(points, "cached_library", spy)
     problem = pctom_problem(line)
     for overrides in ({}, {"limits.Q_A": [100.0] * 3}, {"drives.gear_stiffness": [9e3] * 3}):
         m = build_reduced_model(with_overrides(model.params, overrides))
         with pytest.raises(Looked):
-            timeopt._point_type_for(problem, m)
+            points.point_type_for(problem, m)
     assert keys[0] == keys[1] != keys[2]
 
 

@@ -1,0 +1,171 @@
+"""The constraint rows of one grid point of the time-optimal problems, compiled with their exact
+derivatives.
+
+A grid point's input is u = (s_0..s_4, T, s_4 left) (normalised chain derivatives, the duration,
+the control of the interval before); its rows are the bounded quantities of eqs. (29) / (31)
+(Q_M,motor, dq_M, d3q_A, Q_A, dQ_A from the flatness maps (15)-(16)), the problem's extra rows,
+and Q_M,motor on the left side of a node. One library per problem kind and model, cached on
+disk under a key of this module's source (and the modules the rows are built from), so work on
+the NLP around it (:mod:`planners.timeopt`) recompiles nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from flexsim.codegen import cached_library, source_digest
+from flexsim.reduced import ReducedModel
+
+if TYPE_CHECKING:
+    from planners.timeopt import TimeOptimalProblem
+
+__all__ = ["BOUND_NAMES", "ELASTIC", "PointType", "limits_of", "point_bounds", "point_type_for"]
+
+FloatArray = NDArray[np.float64]
+
+#: the bounded quantities, in the order of the constraint rows of one point
+BOUND_NAMES = ("Q_M_motor", "dq_M", "d3q_A", "Q_A", "dQ_A")
+ELASTIC = ("Q_A", "dQ_A")
+
+
+def limits_of(model: ReducedModel, names: Sequence[str]) -> FloatArray:
+    """The bounds ``names`` (3 axes each) of the model's parameters, concatenated."""
+    lim = model.params.limits
+    return np.concatenate([np.asarray(getattr(lim, n), dtype=float) for n in names])
+
+
+@dataclass(frozen=True)
+class PointType:
+    """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
+    u = (s_0..s_4, T, s_4 left) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) /
+    du^2. The rows (:func:`point_rows`) are the bounded quantities, the problem's extra rows,
+    then Q_M,motor with the control of the interval before the point (a node's left side).
+    The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound) normalises them in
+    the NLP, so the compiled code does not depend on the bounds."""
+
+    g: ca.Function
+    jac: ca.Function
+    hess: ca.Function
+    lb: FloatArray
+    ub: FloatArray
+    scale: FloatArray
+
+    @property
+    def m(self) -> int:
+        return int(self.g.size1_out(0))
+
+
+def point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
+    # common terms merged before differentiating: the left-side rows repeat most of the
+    # right-side ones, and each copy would get its own derivative code
+    rows = ca.cse(rows)
+    lam = ca.SX.sym("lam", rows.shape[0])
+    # structural zeros stay out (a point's rows depend on 61 % of its inputs, PTPTOM): fewer
+    # entries to evaluate and a sparser KKT system
+    J = ca.cse(ca.jacobian(rows, u))
+    H = ca.hessian(ca.dot(lam, rows), u)[0]
+    out = ca.SX.sym("out", rows.shape[0])
+    return [
+        ca.Function(f"{name}_g", [u], [rows]),
+        # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
+        # builds for the final multipliers) exists for the compiled function too; the NLP's
+        # Jacobian calls the same code (one copy: it is a quarter of the library)
+        ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
+        ca.Function(f"{name}_hess", [u, lam], [ca.cse(H)]),
+    ]
+
+
+def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX]:
+    """(u, rows): the symbolic point input and its constraint rows (bounded quantities in
+    physical units, the problem's extra rows, then Q_M,motor on the left side).
+
+    The control jumps at a node, and only Q_M depends on it (affinely, through the fourth
+    derivative), so the left side of a node is three more rows of the same point: one
+    evaluation covers both sides, their common terms computed once (a separate left-side
+    point cost a third of the derivative evaluations)."""
+    d = problem.d
+    u = ca.SX.sym("u", 6 * d + 1)
+    T = u[5 * d]
+    s = [u[j * d : (j + 1) * d] for j in range(5)]
+    s_left = [*s[:4], u[5 * d + 1 :]]
+    names = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
+    flat = model.functions["flat"]
+
+    def outputs(sj: list[Any]) -> tuple[list[Any], dict[str, Any]]:
+        z = problem.z_of([sj[j] / T**j for j in range(5)])
+        return z, dict(zip(names, flat(*z), strict=True))
+
+    z, f = outputs(s)
+    quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
+                  "Q_A": f["Q_A"], "dQ_A": f["dQ_A"]}  # fmt: skip
+    rows = ca.vertcat(*[quantities[n] for n in BOUND_NAMES])
+    if problem.extra is not None:
+        rows = ca.vertcat(rows, problem.extra(s)[0])
+    return u, ca.vertcat(rows, outputs(s_left)[1]["Q_M_motor"])
+
+
+def point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> PointType:
+    """The constraint rows of one grid point with every bound (one compiled library per problem
+    kind and model): Q_M,motor, dq_M, d3q_A, Q_A, dQ_A, each divided by its bound, the
+    problem's extra rows, Q_M,motor on the left side. A solve sets the bounds it does not use
+    to +-inf.
+
+    The library is found by a key of the model's parameters, the problem's ``key`` and the
+    source of the code that builds the rows, so a cached one loads without building the
+    symbolic derivatives (about 2 s)."""
+    import flexsim.kinematics
+    import flexsim.path
+    import flexsim.reduced
+    import planners.pctom
+    import planners.ptptom
+
+    d = problem.d
+    lb, ub = -np.ones(3 * len(BOUND_NAMES)), np.ones(3 * len(BOUND_NAMES))
+    scale = 1.0 / limits_of(model, BOUND_NAMES)
+    if problem.extra is not None:
+        _, elb, eub = problem.extra([ca.SX.sym(f"s{j}", d) for j in range(5)])
+        lb, ub = np.concatenate([lb, elb]), np.concatenate([ub, eub])
+        scale = np.concatenate([scale, np.ones(len(elb))])
+    # the left side's Q_M,motor
+    lb, ub = np.concatenate([lb, -np.ones(3)]), np.concatenate([ub, np.ones(3)])
+    scale = np.concatenate([scale, 1.0 / limits_of(model, ["Q_M_motor"])])
+    code = source_digest(sys.modules[__name__], planners.pctom, planners.ptptom, flexsim.reduced,
+                         flexsim.kinematics, flexsim.path)  # fmt: skip
+    # the bounds only scale the rows (outside the compiled code): changing one recompiles nothing
+    params = model.params.digest(without=("limits.",))
+    key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
+    name = f"{problem.kind}_point"
+    names = [f"{name}_g", f"jac_{name}_g", f"{name}_hess"]
+
+    def build() -> list[ca.Function]:
+        return point_functions(name, *point_rows(problem, model))
+
+    lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
+    g, jac_g, hess = (lib[n] for n in names)
+    u = ca.MX.sym("u", g.size1_in(0))
+    jac = ca.Function(f"{name}_jac", [u], [jac_g(u, ca.MX.zeros(g.size1_out(0)))])
+    return PointType(g, jac, hess, lb, ub, scale)
+
+
+def point_bounds(
+    point: PointType, names: Sequence[str], left: bool, skip: Sequence[str] = ()
+) -> tuple[FloatArray, FloatArray]:
+    """Row bounds of a point: the bounds in ``names``, +-inf for the others and for those in
+    ``skip``; the left side's Q_M,motor rows only if ``left`` (a node between two intervals)."""
+    lb, ub = point.lb.copy(), point.ub.copy()
+    for k, n in enumerate(BOUND_NAMES):
+        if n not in names or n in skip:
+            lb[3 * k : 3 * k + 3] = -np.inf
+            ub[3 * k : 3 * k + 3] = np.inf
+    if not left:
+        lb[-3:] = -np.inf
+        ub[-3:] = np.inf
+    return lb, ub
