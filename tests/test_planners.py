@@ -272,6 +272,8 @@ def test_bad_options() -> None:
         PlannerOptions(N=2)
     with pytest.raises(ValueError, match="regularization must be >= 0"):
         PlannerOptions(regularization=-1.0)
+    with pytest.raises(ValueError, match=r"screen_margin must be > 0 or None, got 0\.0"):
+        PlannerOptions(screen_margin=0.0)
 
 
 # At the default N = 200 the four solves take 2-3 s each (session 3), so they run in the fast set
