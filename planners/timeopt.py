@@ -537,8 +537,8 @@ def solve(
 
     A warm start solves with the bound rows near their bounds at the earlier solution only
     (``options.screen_margin``); the solution is then checked against every row, and if one
-    left out is violated, the warm start is solved again with every row (``info["screen"]``:
-    rows and iterations of each round).
+    left out is violated (or IPOPT fails on the smaller NLP), the warm start is solved again with
+    every row (``info["screen"]``: rows, iterations and IPOPT status of each round).
 
     Raises:
         PlanningError: IPOPT did not reach "Solve_Succeeded" ("Solved_To_Acceptable_Level"
@@ -583,6 +583,11 @@ def solve(
         status = str(stats["return_status"])
         iters += int(stats["iter_count"])
         xs = np.asarray(sol["x"]).ravel()
+        rounds.append({"rows": int(keep.size), "iterations": int(stats["iter_count"]),
+                       "status": status})  # fmt: skip
+        if status != "Solve_Succeeded" and keep.size < bounded.size:
+            keep = bounded  # a screened round that fails: the warm start with every row
+            continue
         if status != "Solve_Succeeded":
             gval = np.asarray(sol["g"]).ravel()
             viol = np.maximum(gval - rows.ub[keep], rows.lb[keep] - gval)
@@ -596,7 +601,6 @@ def solve(
         lam = np.zeros(rows.lb.size)
         lam[keep] = np.asarray(sol["lam_g"]).ravel()
         lamx = np.asarray(sol["lam_x"]).ravel()
-        rounds.append({"rows": int(keep.size), "iterations": int(stats["iter_count"])})
         if keep.size == bounded.size:
             break
         # every row left out must hold at the solution (IPOPT's own tolerance on the others)

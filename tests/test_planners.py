@@ -208,6 +208,35 @@ def test_screening_adds_a_row_it_left_out_and_that_binds(
     _check_solution(res)
 
 
+def test_a_failed_screened_round_is_solved_again_with_every_row(
+    model: ReducedModel,
+    ends: tuple[np.ndarray, np.ndarray],
+    fast_plans: dict[str, PlanResult],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    original = timeopt._nlp_solver
+    calls: list[int] = []
+
+    def solver(*args: Any, **kw: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 1:  # the screened round stops after 2 iterations
+            args = (*args[:6], replace(args[6], max_iter=2), *args[7:])
+        return original(*args, **kw)
+
+    monkeypatch.setattr(timeopt, "_nlp_solver", solver)
+    ref = fast_plans["ptptom_elastic"]
+    tighter = _tighter(model)
+    res = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    rounds = res.trajectory.meta["screen"]
+    assert [r["status"] for r in rounds] == ["Maximum_Iterations_Exceeded", "Solve_Succeeded"]
+    assert rounds[0]["rows"] < rounds[1]["rows"] and res.iterations == 2 + rounds[1]["iterations"]
+    monkeypatch.undo()
+    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"]
+    assert res.t_e == pytest.approx(every.t_e, rel=1e-9)
+    _check_solution(res)
+
+
 def test_a_warm_start_from_another_nlp_starts_cold(
     model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
 ) -> None:
