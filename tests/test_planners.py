@@ -157,15 +157,28 @@ def _tighter(model: ReducedModel) -> ReducedModel:
     return build_reduced_model(with_overrides(model.params, {"limits.Q_A": [180.0] * 3}))
 
 
-def test_screened_warm_start_reaches_the_full_optimum(
+@pytest.fixture(scope="module")
+def warm_every_row(
     model: ReducedModel, ends: tuple[np.ndarray, np.ndarray], fast_plans: dict[str, PlanResult]
+) -> PlanResult:
+    """The reference of the screening tests: the 180 N m warm start with every row."""
+    ref = fast_plans["ptptom_elastic"]
+    options = replace(ref.options, screen_margin=None)
+    return plan_ptptom(_tighter(model), *ends, options, warm_start=ref)
+
+
+def test_screened_warm_start_reaches_the_full_optimum(
+    model: ReducedModel,
+    ends: tuple[np.ndarray, np.ndarray],
+    fast_plans: dict[str, PlanResult],
+    warm_every_row: PlanResult,
 ) -> None:
     """A warm start solves with the rows near their bounds only (PlannerOptions.screen_margin):
     same optimum as with every row, in a smaller NLP, and every row holds."""
     ref = fast_plans["ptptom_elastic"]
     tighter = _tighter(model)
     screened = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
-    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    every = warm_every_row
     rows = [r.trajectory.meta["screen"] for r in (screened, every)]
     assert len(rows[0]) == 1 and len(rows[1]) == 1  # one round each
     assert rows[0][0]["rows"] < 0.8 * rows[1][0]["rows"]
@@ -177,6 +190,7 @@ def test_screening_adds_a_row_it_left_out_and_that_binds(
     model: ReducedModel,
     ends: tuple[np.ndarray, np.ndarray],
     fast_plans: dict[str, PlanResult],
+    warm_every_row: PlanResult,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """A first round that leaves out rows that bind at the optimum (here: every Q_A row, which
@@ -201,8 +215,7 @@ def test_screening_adds_a_row_it_left_out_and_that_binds(
     rounds = res.trajectory.meta["screen"]
     assert len(rounds) == 2 and len(calls) == 1
     assert res.iterations == sum(r["iterations"] for r in rounds)
-    monkeypatch.undo()
-    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    every = warm_every_row
     assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"] > rounds[0]["rows"]
     assert res.t_e == pytest.approx(every.t_e, rel=1e-6)
     _check_solution(res)
@@ -212,6 +225,7 @@ def test_a_failed_screened_round_is_solved_again_with_every_row(
     model: ReducedModel,
     ends: tuple[np.ndarray, np.ndarray],
     fast_plans: dict[str, PlanResult],
+    warm_every_row: PlanResult,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     original = timeopt._nlp_solver
@@ -230,8 +244,7 @@ def test_a_failed_screened_round_is_solved_again_with_every_row(
     rounds = res.trajectory.meta["screen"]
     assert [r["status"] for r in rounds] == ["Maximum_Iterations_Exceeded", "Solve_Succeeded"]
     assert rounds[0]["rows"] < rounds[1]["rows"] and res.iterations == 2 + rounds[1]["iterations"]
-    monkeypatch.undo()
-    every = plan_ptptom(tighter, *ends, replace(ref.options, screen_margin=None), warm_start=ref)
+    every = warm_every_row
     assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"]
     assert res.t_e == pytest.approx(every.t_e, rel=1e-9)
     _check_solution(res)
