@@ -35,7 +35,7 @@ def _sources() -> dict[str, str]:
     model = build_reduced_model(params)
     line = FlexPath.from_params(params)
     kin = model.kinematics
-    out = {"flatness": generated_source([model.functions["flat"]])}
+    out = {"flatness": generated_source([model.parametric["flat"]])}
     out["controller_ac"] = generated_source([make_controller("ac", model).step_function])
     for name, problem in (
         ("pctom_point", pctom_problem(line)),

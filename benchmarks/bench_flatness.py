@@ -59,7 +59,7 @@ def main(repeats: int = 30) -> dict[str, object]:
         "speedup_median": float(np.median(virtual) / np.median(compiled)),
         "symbolic_build_s": build_s,
         "compile_or_cache_load_s": compile_s,
-        "n_instructions": model.functions["flat"].n_instructions(),
+        "n_instructions": model.parametric["flat"].n_instructions(),
         "target_ms": 20.0,
     }
     print(json.dumps(res, indent=1))

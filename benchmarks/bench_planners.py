@@ -31,7 +31,8 @@ def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, obje
     """PCTOM as a straightforward Opti problem (what the issue's trial measured): MX, exact
     Hessian, MUMPS, nothing scaled, the bounds written out at every node and mid-point."""
     lim = model.params.limits
-    flat = model.functions["flat"]
+    flat = model.parametric["flat"]
+    theta = ca.DM(model.payload)
     chain = path.joint_chain
     opti = ca.Opti()
     T = opti.variable()
@@ -46,7 +47,7 @@ def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, obje
 
     def bounds(x: Any, u: Any) -> None:
         z = chain(x[0], x[1], x[2], x[3], u)
-        f = flat(*z)
+        f = flat(*z, theta)
         rows = [(f[4], lim.Q_M_motor), (f[1], lim.dq_M), (z[3], lim.d3q_A)]
         if elastic:
             rows += [(f[5], lim.Q_A), (f[6], lim.dQ_A)]

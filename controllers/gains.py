@@ -24,10 +24,12 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.loop_interface import GAINS
 from flexsim.reduced import ReducedModel
 
 __all__ = ["Gains", "axis_damping", "design_gains"]
+
+#: the gains of eq. (17), in the order of :data:`flexsim.loop_interface.GAINS`
+GAIN_FIELDS = ("K_PM", "K_DM", "K_PQ", "K_DQ")
 
 FloatArray = NDArray[np.float64]
 
@@ -49,8 +51,9 @@ class Gains:
                 raise ValueError(f"gain {name} must be 3 finite values >= 0, got {v.tolist()}")
 
     def vector(self) -> FloatArray:
-        """The controller's gain input, in the :data:`flexsim.loop_interface.GAINS` layout."""
-        return np.concatenate([getattr(self, f) for f, _ in GAINS.fields]).astype(float)
+        """The gains of eq. (17), the first part of the :data:`flexsim.loop_interface.GAINS`
+        layout (the lumped masses follow: ``ControlLaw.gain_vector``)."""
+        return np.concatenate([getattr(self, f) for f in GAIN_FIELDS]).astype(float)
 
     def without_torque_feedback(self) -> Gains:
         """The same motor gains, K_PQ = K_DQ = 0 (the PD baseline)."""

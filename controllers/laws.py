@@ -36,7 +36,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.codegen import BoundFunction, MappedEvaluator, compile_function
-from flexsim.controllers.estimator import LumpedMasses, estimator_expr, fit_lumped_masses
+from flexsim.controllers.estimator import (
+    LumpedMasses,
+    estimator_basis,
+    estimator_expr,
+    fit_lumped_masses,
+)
 from flexsim.controllers.filters import DiscreteFilter, derivative_filter
 from flexsim.controllers.gains import Gains, design_gains
 from flexsim.loop_interface import CONTROL_LOG, GAINS, MEASUREMENT, REFERENCE
@@ -98,7 +103,9 @@ class ControlLaw:
         ns = self.dQ_filter.n_states
         xf = ca.SX.sym("x_f", 3 * ns)
         q_M, dq_M, a1, a2 = (y[Y[f]] for f in ("q_M", "dq_M", "a1", "a2"))
-        Q_est = estimator_expr(self.model, self.masses, q_M, a1, a2)
+        m = k[G["masses"]]  # eq. (20)'s masses are an input: a payload change compiles nothing
+        b1, b2 = estimator_basis(self.model, q_M, a1, a2)
+        Q_est = m[0] * b1 + m[1] * b2
         F = self.dQ_filter
         A, B, C = ca.DM(F.A), ca.DM(F.B), ca.DM(F.C).T
         xs, dQ = [], []
@@ -139,7 +146,9 @@ class ControlLaw:
         return np.concatenate([self.dQ_filter.steady_state(float(v)) for v in Q_A0])
 
     def gain_vector(self) -> FloatArray:
-        return self.gains.vector()
+        """The step's runtime parameters (:data:`flexsim.loop_interface.GAINS`): the gains of
+        eq. (17), then the lumped masses of eq. (20)."""
+        return np.concatenate([self.gains.vector(), [self.masses.m2, self.masses.m3]])
 
     def references(self, z: FloatArray, flat: dict[str, FloatArray]) -> FloatArray:
         """Reference rows (n, 15) from the desired flat output z (5, n, 3) and its flat map."""

@@ -77,7 +77,9 @@ MEASUREMENT = Layout("measurement", SAMPLE.fields[:4])
 REFERENCE = Layout("reference", (("q_ref", 3), ("dq_ref", 3), ("Q_A_ref", 3), ("dQ_A_ref", 3),
                                  ("u_ref", 3)))  # fmt: skip
 #: the diagonal gains of eq. (17)
-GAINS = Layout("gains", (("K_PM", 3), ("K_DM", 3), ("K_PQ", 3), ("K_DQ", 3)))
+#: the controller's runtime parameters: the gains of eq. (17) and the lumped masses m_2, m_3 of
+#: eq. (20), so a re-armed controller (another payload) runs the same compiled code
+GAINS = Layout("gains", (("K_PM", 3), ("K_DM", 3), ("K_PQ", 3), ("K_DQ", 3), ("masses", 2)))
 #: what the controller logs per cycle
 CONTROL_LOG = Layout("control_log", (("u_motor", 3), ("Q_A_est", 3), ("dQ_A_est", 3)))
 

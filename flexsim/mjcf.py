@@ -303,7 +303,7 @@ def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec
                  size=[0.015, 0.015, 0.015], rgba=[1, 0.5, 0, 1])  # fmt: skip
     tip.add_site(name="tcp", size=[0.01, 0.01, 0.01], rgba=[0, 1, 0, 1])
     if p.payload_mass > 0:
-        pl = tip.add_body(name="payload")
+        pl = tip.add_body(name="payload", pos=[p.payload_com_offset, 0.0, 0.0])
         _rigid(pl, p.payload_mass, [0, 0, 0], [1e-9] * 3)
         pl.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.05], rgba=[0.4, 0.4, 0.4, 1],
                     contype=0, conaffinity=0, mass=0.0)  # fmt: skip

@@ -94,6 +94,7 @@ SCHEMA: dict[str, _Spec] = {
     },
     "payload.mass": _Spec("kg", (), "nonneg"),
     "payload.max_mass": _Spec("kg", (), "nonneg"),
+    "payload.com_offset": _Spec("m", (), "any"),
     "drives.gear_ratio": _Spec("1", (3,), "pos"),
     "drives.rotor_inertia_motor": _Spec("kg*m^2", (3,), "pos"),
     "drives.gear_stiffness": _Spec("N*m/rad", (3,), "pos"),
@@ -271,6 +272,8 @@ class RobotParams:
     bodies: Bodies
     payload_mass: float
     payload_max_mass: float
+    #: the payload's centre of mass along the tip axis (link 2's x axis), from the TCP [m]
+    payload_com_offset: float
     drives: Drives
     sensors: Sensors
     limits: Limits
@@ -414,6 +417,7 @@ def _build(values: Mapping[str, Any], name: str, stiffness_source: str) -> Robot
         bodies=Bodies(body("shoulder_housing"), body("elbow_housing"), body("tip")),
         payload_mass=v["payload.mass"],
         payload_max_mass=v["payload.max_mass"],
+        payload_com_offset=v["payload.com_offset"],
         drives=Drives(
             gear_ratio=gear_ratio,
             rotor_inertia_motor=_frozen(v["drives.rotor_inertia_motor"]),

@@ -27,8 +27,9 @@ the time derivatives taken exactly by :mod:`flexsim.symbolic`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -38,13 +39,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from flexsim.codegen import MappedEvaluator, compile_function
 from flexsim.kinematics import Kinematics
-from flexsim.params import RobotParams
+from flexsim.params import RobotParams, with_overrides
 from flexsim.symbolic import time_derivatives
 
 __all__ = [
     "COULOMB_SMOOTHING",
     "FLAT_OUTPUTS",
     "IMU_OUTPUTS",
+    "PAYLOAD_KEYS",
     "ReducedModel",
     "build_reduced_model",
 ]
@@ -68,15 +70,28 @@ def _sym(name: str) -> ca.SX:
 
 @dataclass(frozen=True)
 class _Body:
-    mass: float
-    com: FloatArray  # in the body frame
+    mass: Any  # [kg]: a number, or a CasADi symbol (the payload of the compiled functions)
+    com: Any  # in the body frame: (3,) numbers or a CasADi 3-vector
     inertia: FloatArray  # principal moments about the com, body frame
     frame: int  # 0: shoulder housing (R_0), 1: link 1 (R_1), 2: link 2 (R_2)
     origin: str  # "shoulder", "elbow", "tcp"
 
 
-def _bodies(params: RobotParams) -> list[_Body]:
+#: the payload parameters the compiled functions take as an input (theta), in this order
+PAYLOAD_KEYS = ("payload.mass", "payload.com_offset")
+
+
+def _bodies(params: RobotParams, payload: Any = None) -> list[_Body]:
+    """The rigid bodies of the mass model; ``payload`` (mass, offset along the tip axis) as
+    numbers or a CasADi 2-vector (default: the parameter file's)."""
     t, b = params.tube, params.bodies
+    if payload is None:
+        payload = (params.payload_mass, params.payload_com_offset)
+    m_p, c_p = payload[0], payload[1]
+    if isinstance(m_p, ca.SX):
+        com_p = ca.vertcat(c_p, 0.0, 0.0)
+    else:
+        com_p = np.array([float(c_p), 0.0, 0.0])
     bodies = [
         _Body(
             b.shoulder_housing.mass,
@@ -87,7 +102,7 @@ def _bodies(params: RobotParams) -> list[_Body]:
         ),
         _Body(b.elbow_housing.mass, b.elbow_housing.com, b.elbow_housing.inertia, 1, "elbow"),
         _Body(b.tip.mass, b.tip.com, b.tip.inertia, 2, "tcp"),
-        _Body(params.payload_mass, np.zeros(3), np.zeros(3), 2, "tcp"),
+        _Body(m_p, com_p, np.zeros(3), 2, "tcp"),
     ]
     for i, length in enumerate(params.link_lengths):
         m, inertia = t.piece(float(length))
@@ -117,6 +132,9 @@ class ReducedModel:
     friction_viscous: FloatArray  # (3,) link side [N m s/rad]
     friction_coulomb: FloatArray  # (3,) link side [N m]
     compiled: bool = True  # evaluate the flatness map as compiled C (else CasADi's VM)
+    #: what every model of this robot with another payload shares: the payload-parametric
+    #: functions and their compiled code (:meth:`with_payload`)
+    _shared: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @cached_property
     def kinematics(self) -> Kinematics:
@@ -134,29 +152,30 @@ class ReducedModel:
         return self._derived[key]
 
     # ---- symbolic building blocks ---------------------------------------------------------
-    def _body_terms(self, q: Any) -> list[tuple[_Body, Any, Any]]:
+    def _body_terms(self, q: Any, payload: Any = None) -> list[tuple[_Body, Any, Any]]:
         """Per body: (body, COM position, body-frame angular Jacobian R^T J_w)."""
         kin = self.kinematics
         frames = kin.frames(q)
         Jw = kin.angular_jacobians(q)
         origins = {"shoulder": ca.DM(kin.shoulder), "elbow": kin.elbow(q), "tcp": kin.tcp(q)}
         out = []
-        for b in _bodies(self.params):
+        for b in _bodies(self.params, payload):
             R = frames[b.frame]
-            out.append((b, origins[b.origin] + R @ ca.DM(b.com), R.T @ Jw[b.frame]))
+            com = b.com if isinstance(b.com, ca.SX) else ca.DM(b.com)
+            out.append((b, origins[b.origin] + R @ com, R.T @ Jw[b.frame]))
         return out
 
-    def mass_matrix_expr(self, q: Any) -> Any:
+    def mass_matrix_expr(self, q: Any, payload: Any = None) -> Any:
         """M_A(q) of eq. (13): sum_i F_i^T M_i F_i of eq. (7), body-fixed angular velocities."""
         M = ca.SX.zeros(3, 3)
-        for b, p, Jb in self._body_terms(q):
+        for b, p, Jb in self._body_terms(q, payload):
             Jv = ca.jacobian(p, q)
             M += b.mass * (Jv.T @ Jv) + Jb.T @ ca.diag(ca.DM(b.inertia)) @ Jb
         return M
 
-    def potential_expr(self, q: Any) -> Any:
+    def potential_expr(self, q: Any, payload: Any = None) -> Any:
         """Gravitational potential V(q) = sum m g z_com [J]."""
-        return sum(b.mass * self.params.gravity * p[2] for b, p, _ in self._body_terms(q))
+        return sum(b.mass * self.params.gravity * p[2] for b, p, _ in self._body_terms(q, payload))
 
     def friction_expr(self, dq_M: Any) -> Any:
         """Q_F(dq_M) of eq. (12): viscous plus tanh-smoothed Coulomb friction (link side)."""
@@ -164,14 +183,14 @@ class ReducedModel:
             dq_M / COULOMB_SMOOTHING
         )
 
-    def link_torque_expr(self, q: Any, dq: Any, ddq: Any) -> Any:
+    def link_torque_expr(self, q: Any, dq: Any, ddq: Any, payload: Any = None) -> Any:
         """Q_A = M_A q'' + G_A q' - Q_G,A of eq. (13) by the Projection Equation (2):
         sum_i F_i^T (M_i y''_i + G_i y'_i - Q_i^e), linear and angular momenta of every body
         in its own frame (angular) and the world frame (linear, gravity in Q^e)."""
         g = ca.DM([0.0, 0.0, self.params.gravity])
         out = ca.SX.zeros(3)
-        for b, p, Jb in self._body_terms(q):
-            if b.mass:
+        for b, p, Jb in self._body_terms(q, payload):
+            if isinstance(b.mass, ca.SX) or b.mass:
                 Jv = ca.jacobian(p, q)
                 a = Jv @ ddq + ca.jtimes(Jv @ dq, q, dq)
                 out += b.mass * (Jv.T @ (a + g))
@@ -183,11 +202,39 @@ class ReducedModel:
         return out
 
     # ---- compiled functions -----------------------------------------------------------------
-    @cached_property
-    def functions(self) -> dict[str, ca.Function]:
-        """CasADi functions (SX) of the model; inputs are 3-vectors unless noted."""
+    # ---- the payload-parametric functions, shared by every payload of this robot -------------
+    @property
+    def payload(self) -> FloatArray:
+        """theta: the payload parameters of :data:`PAYLOAD_KEYS` (mass [kg], centre of mass
+        along the tip axis [m]), the input the compiled functions take for the payload."""
+        return np.array([self.params.payload_mass, self.params.payload_com_offset])
+
+    def with_payload(self, mass: float, com_offset: float | None = None) -> ReducedModel:
+        """The same robot with another payload: a new model that shares the compiled
+        functions, so nothing is built or compiled again (the planners' point functions, the
+        flatness maps and the controller take the payload as an input)."""
+        over: dict[str, float] = {"payload.mass": float(mass)}
+        if com_offset is not None:
+            over["payload.com_offset"] = float(com_offset)
+        params = with_overrides(self.params, over)
+        return dataclasses.replace(self, params=params, _shared=self._shared)
+
+    def _parametric(self, name: str, build: Callable[[], Any]) -> Any:
+        if name not in self._shared:
+            self._shared[name] = build()
+        return self._shared[name]
+
+    @property
+    def parametric(self) -> dict[str, ca.Function]:
+        """CasADi functions (SX) with the payload theta (2,) as their last input: ``flat``
+        (z0..z4, theta) -> :data:`FLAT_OUTPUTS` (eqs. 15-16), ``Q_G`` (q, theta), ``M_A``
+        (q, theta)."""
+        return self._parametric("parametric", self._build_parametric)
+
+    def _build_parametric(self) -> dict[str, ca.Function]:
+        theta = ca.SX.sym("theta", 2)
         z = [_sym(f"z{k}") for k in range(5)]
-        Q_A_d = time_derivatives(self.link_torque_expr(z[0], z[1], z[2]), z, 2)
+        Q_A_d = time_derivatives(self.link_torque_expr(z[0], z[1], z[2], theta), z, 2)
         Kinv = ca.DM(np.linalg.inv(self.K))
         q_M = z[0] + Kinv @ Q_A_d[0]
         dq_M = z[1] + Kinv @ Q_A_d[1]
@@ -196,8 +243,22 @@ class ReducedModel:
         flat_out = ca.cse(
             [q_M, dq_M, ddq_M, Q_M, Q_M / ca.DM(self.params.drives.gear_ratio), *Q_A_d]
         )
-        flat = ca.Function("flat", z, flat_out, [f"z{k}" for k in range(5)], list(FLAT_OUTPUTS))
+        flat = ca.Function("flat", [*z, theta], flat_out,
+                           [*(f"z{k}" for k in range(5)), "theta"], list(FLAT_OUTPUTS))  # fmt: skip
+        q = _sym("q")
+        Q_G = -ca.gradient(self.potential_expr(q, theta), q)
+        return {
+            "flat": flat,
+            "Q_G": ca.Function("Q_G", [q, theta], [Q_G], ["q", "theta"], ["Q_G"]),
+            "M_A": ca.Function(
+                "M_A", [q, theta], [self.mass_matrix_expr(q, theta)], ["q", "theta"], ["M_A"]
+            ),
+        }
 
+    @cached_property
+    def functions(self) -> dict[str, ca.Function]:
+        """CasADi functions (SX) of the model with this payload; inputs are 3-vectors unless
+        noted (the payload-parametric ones: :attr:`parametric`)."""
         q, dq, ddq = _sym("q"), _sym("dq"), _sym("ddq")
         M = self.mass_matrix_expr(q)
         Q_G = -ca.gradient(self.potential_expr(q), q)
@@ -224,7 +285,6 @@ class ReducedModel:
         )
 
         return {
-            "flat": flat,
             "M_A": ca.Function("M_A", [q], [M], ["q"], ["M_A"]),
             "Q_G": ca.Function("Q_G", [q], [Q_G], ["q"], ["Q_G"]),
             "gyro": ca.Function("gyro", [q, dq], [gyro], ["q", "dq"], ["G_A_dq"]),
@@ -240,10 +300,15 @@ class ReducedModel:
             "energy": ca.Function("energy", [x], [energy], ["x"], ["E"]),
         }
 
-    @cached_property
+    @property
     def flat_compiled(self) -> MappedEvaluator:
-        """The flatness map compiled to C (cached on disk, see :mod:`flexsim.codegen`)."""
-        return MappedEvaluator(compile_function(self.functions["flat"], enabled=self.compiled))
+        """The payload-parametric flatness map compiled to C (cached on disk, see
+        :mod:`flexsim.codegen`; one library for every payload)."""
+        return self._parametric("flat_compiled", lambda: MappedEvaluator(
+            compile_function(self.parametric["flat"], enabled=self.compiled)))  # fmt: skip
+
+    def _theta_rows(self, n: int) -> FloatArray:
+        return np.ascontiguousarray(np.broadcast_to(self.payload, (n, 2)))
 
     @cached_property
     def imu_compiled(self) -> MappedEvaluator:
@@ -285,7 +350,7 @@ class ReducedModel:
             raise ValueError(f"z must have shape (5, n, 3) or (5, 3), got {za.shape}")
         zz = za if za.ndim == 3 else za[:, None, :]
         keep, index = _repeated_rows(*zz)
-        out = self.flat_compiled(*zz[:, keep])
+        out = self.flat_compiled(*zz[:, keep], self._theta_rows(int(keep.sum())))
         res = {k: v[index] for k, v in zip(FLAT_OUTPUTS, out, strict=True)}
         return res if za.ndim == 3 else {k: v[0] for k, v in res.items()}
 
@@ -301,11 +366,12 @@ class ReducedModel:
         return res if np.ndim(q_A) == 2 else {k: v[0] for k, v in res.items()}
 
     def mass_matrix(self, q_A: ArrayLike) -> FloatArray:
-        return np.asarray(self.functions["M_A"](np.asarray(q_A, dtype=float)))
+        return np.asarray(self.parametric["M_A"](np.asarray(q_A, dtype=float), self.payload))
 
-    @cached_property
+    @property
     def _gravity_compiled(self) -> MappedEvaluator:
-        return MappedEvaluator(compile_function(self.functions["Q_G"], enabled=self.compiled))
+        return self._parametric("gravity_compiled", lambda: MappedEvaluator(
+            compile_function(self.parametric["Q_G"], enabled=self.compiled)))  # fmt: skip
 
     def static_torque(self, q_A: ArrayLike) -> FloatArray:
         """Q_A that holds q_A (n, 3) at rest: eq. (14) with dq_A = ddq_A = 0, Q_A = -Q_G,A(q_A)
@@ -314,12 +380,15 @@ class ReducedModel:
         if qa.ndim != 2 or qa.shape[1] != 3:
             raise ValueError(f"q_A must have shape (n, 3), got {qa.shape}")
         keep, index = _repeated_rows(qa)
-        (Q_G,) = self._gravity_compiled(qa[keep])
+        rows = qa[keep]
+        (Q_G,) = self._gravity_compiled(rows, self._theta_rows(len(rows)))
         return -Q_G[index]
 
     def gravity_torque(self, q_A: ArrayLike) -> FloatArray:
         """Q_G,A(q_A) = -dV/dq_A [N m] (the static Q_A is its negative)."""
-        return np.asarray(self.functions["Q_G"](np.asarray(q_A, dtype=float))).ravel()
+        return np.asarray(
+            self.parametric["Q_G"](np.asarray(q_A, dtype=float), self.payload)
+        ).ravel()
 
     def static_state(self, q_A: ArrayLike) -> FloatArray:
         """Equilibrium state (q_M, 0, q_A, 0) holding q_A against gravity: K (q_M - q_A) = -Q_G."""

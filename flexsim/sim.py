@@ -159,6 +159,10 @@ class Plant(Protocol):
         """Raise SimulationUnstableError if the run diverged before cycle k."""
         ...
 
+    def truncate(self, n: int) -> None:
+        """Keep the first n cycles of the logs (a run that ended before its allocation)."""
+        ...
+
     def results(self, t: FloatArray) -> dict[str, FloatArray]:
         """Run-log fields (n, 3), bending moments (n, nodes) and optionally qpos."""
         ...
@@ -240,6 +244,11 @@ class MjcfPlant:
             f"MJCF simulation unstable between t = {t1 - CHECK_EVERY * self.cycle:.4f} s and "
             f"{t1:.4f} s (from the start of the settle phase) in joint '{jname}'"
         )
+
+    def truncate(self, n: int) -> None:
+        self.samples, self._spring, self._tcp = self.samples[:n], self._spring[:n], self._tcp[:n]
+        if self._qpos is not None:
+            self._qpos = self._qpos[:n]
 
     def results(self, t: FloatArray) -> dict[str, FloatArray]:
         r = self.robot
@@ -390,6 +399,9 @@ class ReducedPlant:
             f" s and {t1:.4f} s (from the start of the settle phase)"
         )
 
+    def truncate(self, n: int) -> None:
+        self.samples, self._x = self.samples[:n], self._x[:n]
+
     def results(self, t: FloatArray) -> dict[str, FloatArray]:
         m = self.model
         X = self._x
@@ -441,30 +453,11 @@ def check_memory(cycles: int, plant: Plant, what: str) -> None:
                          "the trajectory or the hold")  # fmt: skip
 
 
-def simulate(
-    plant: Plant,
-    law: Controller,
-    trajectory: Trajectory,
-    options: SimOptions | None = None,
-    *,
-    progress: Callable[[str], None] | None = None,
-) -> RunLog:
-    """Run ``law`` on ``plant`` along ``trajectory`` (settle, motion, hold). See the module doc.
-
-    Raises:
-        ValueError: a trajectory that does not start and end at rest, or a bad option.
-        SimulationUnstableError: the plant diverged (names the time window and the joint).
-    """
-    call0 = time.perf_counter()
-    opt = options or SimOptions()
-    T = plant.cycle
-    delay = law.model.params.sensors.sensor_delay if opt.sensor_delay is None else opt.sensor_delay
-    d = round(delay / T)
-    n_settle, n_hold = round(opt.settle / T), round(opt.hold / T)
-    n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
-    n = n_settle + n_motion + n_hold
-    check_memory(n, plant, f"{n * T:.4g} s of simulation")
-    t = (np.arange(n, dtype=float) - n_settle) * T
+def _references(
+    law: Controller, trajectory: Trajectory, t: FloatArray, opt: SimOptions, d: int, T: float
+) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+    """The reference rows of ``law`` along ``trajectory`` at the cycle times t (from the start
+    of the motion), with the flat output z and its flat map (see :func:`simulate`)."""
     model = law.model
     kin: Kinematics | None = model.kinematics
     try:
@@ -480,7 +473,6 @@ def simulate(
         # there, which is u_ref(t_k + T/2) to O(T^2); at t_k it would lag by half a cycle
         zm = trajectory.flat_output_at(t + 0.5 * T + trajectory.t[0], kinematics=kin)
         R[:, REFERENCE["u_ref"]] = law.feedforward(zm, model.flat_outputs(zm))
-
     if opt.delay_matched_reference and d > 0:
         # feedback compares the sample from t_(k-d) with the reference at t_(k-d), so a perfectly
         # tracked motion gives zero error; the feed-forward u_ref stays the current one
@@ -488,7 +480,87 @@ def simulate(
         R = np.concatenate(
             [np.vstack([np.repeat(R[:1, :fb], d, 0), R[:-d, :fb]]), R[:, fb:]], axis=1
         )
+    return np.ascontiguousarray(R), z, flat
 
+
+@dataclass(frozen=True)
+class Adaptation:
+    """What an :class:`Adapter` gives back: the re-armed controller and its trajectory (both
+    None: keep the nominal ones) and a record for the run's meta (``adaptation``)."""
+
+    law: Controller | None
+    trajectory: Trajectory | None
+    record: dict[str, Any]
+
+
+class Adapter(Protocol):
+    """Called once in the settle phase with what the controller measured and commanded
+    (:func:`simulate`); :class:`flexsim.adaptive.PayloadAdapter` is one."""
+
+    @property
+    def window(self) -> float:
+        """Seconds of the settle phase (from its start) it needs before it is called."""
+        ...
+
+    @property
+    def budget(self) -> float:
+        """Wall-clock seconds it may take; the re-armed controller takes over that long after
+        the call (as a controller running in real time would), else the nominal one runs."""
+        ...
+
+    @property
+    def max_stretch(self) -> float:
+        """The longest adapted trajectory, as a multiple of the nominal one."""
+        ...
+
+    def __call__(
+        self, q_M: FloatArray, dq_M: FloatArray, u_motor: FloatArray, cycle: float
+    ) -> Adaptation: ...
+
+
+def simulate(
+    plant: Plant,
+    law: Controller,
+    trajectory: Trajectory,
+    options: SimOptions | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+    adapter: Adapter | None = None,
+) -> RunLog:
+    """Run ``law`` on ``plant`` along ``trajectory`` (settle, motion, hold). See the module doc.
+
+    With an ``adapter`` the loop stops ``adapter.window`` seconds into the settle phase and
+    hands it the samples the controller has received (with their noise) and the commands it
+    gave; if it returns a controller and trajectory within ``adapter.budget`` seconds of wall
+    time, those take over ``budget`` seconds (simulated) later, which must be before the
+    motion starts. The compiled step is the nominal controller's: the new one enters through
+    its runtime parameters (gains, lumped masses) and reference rows. Otherwise the nominal
+    ones run and the record says why (``fell_back``).
+
+    Raises:
+        ValueError: a trajectory that does not start and end at rest, or a bad option.
+        SimulationUnstableError: the plant diverged (names the time window and the joint).
+    """
+    call0 = time.perf_counter()
+    opt = options or SimOptions()
+    T = plant.cycle
+    delay = law.model.params.sensors.sensor_delay if opt.sensor_delay is None else opt.sensor_delay
+    d = round(delay / T)
+    n_settle, n_hold = round(opt.settle / T), round(opt.hold / T)
+    n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
+    n = n_settle + n_motion + n_hold
+    k_id = k_switch = 0
+    if adapter is not None:
+        k_id = round(adapter.window / T)
+        k_switch = k_id + math.ceil(adapter.budget / T - 1e-9)
+        if k_id <= d or k_switch >= n_settle:
+            raise ValueError(f"the adaptation needs a settle phase longer than its window and "
+                             f"budget ({adapter.window:g} + {adapter.budget:g} s), got "
+                             f"{n_settle * T:g} s")  # fmt: skip
+        n = n_settle + math.ceil(trajectory.duration * adapter.max_stretch / T) + 1 + n_hold
+    check_memory(n, plant, f"{n * T:.4g} s of simulation")
+    t = (np.arange(n, dtype=float) - n_settle) * T
+    R, z, flat = _references(law, trajectory, t, opt, d, T)
     step = law.bound_step()
     y_in, r_in, g_in, xf_in = step.inputs
     g_in[:] = law.gain_vector()
@@ -505,17 +577,18 @@ def simulate(
     if progress:
         progress(f"simulating {n * T:.2f} s ({n} cycles) of '{law.name}' on the {plant.name} plant")
     cycles = None
-    if opt.compiled_loop and model.compiled:
+    if opt.compiled_loop and law.model.compiled:
         io = LoopInputs(d, R, noise, y0, step.inputs, step.outputs, L)
         cycles = plant.compiled_loop(law.step_function, io)
-    wall0 = time.perf_counter()
-    if cycles is not None:  # the same loop in C (flexsim.fastloop; identical results)
-        for k0 in range(0, n, CHECK_EVERY):
-            k1 = min(k0 + CHECK_EVERY, n)
-            cycles(k0, k1)
-            plant.check(k1)
-    else:
-        for k in range(n):
+
+    def run(k_start: int, k_end: int) -> None:
+        if cycles is not None:  # the same loop in C (flexsim.fastloop; identical results)
+            for k0 in range(k_start, k_end, CHECK_EVERY):
+                k1 = min(k0 + CHECK_EVERY, k_end)
+                cycles(k0, k1)
+                plant.check(k1)
+            return
+        for k in range(k_start, k_end):
             if d == 0:
                 y_in[:] = plant.presample()[:N_MEASUREMENT]
             elif k >= d:
@@ -523,7 +596,7 @@ def simulate(
             else:
                 y_in[:] = y0[:N_MEASUREMENT]
             if noise is not None:
-                y_in += noise[k]
+                y_in[:] += noise[k]
             r_in[:] = R[k]
             step()
             xf_in[:] = xf_out
@@ -531,10 +604,55 @@ def simulate(
             plant.step(k)
             if k % CHECK_EVERY == CHECK_EVERY - 1:
                 plant.check(k + 1)
-    plant.check(n)
+
+    wall0 = time.perf_counter()
+    used = law
+    adaptation: dict[str, Any] | None = None
+    n_used = n_settle + n_motion + n_hold
+    if adapter is not None:
+        run(0, k_id)
+        got = k_id - d  # the samples the controller has received (t_0 .. t_(got-1))
+        # the sample from t_j reached the controller at cycle j + d, with that cycle's noise
+        meas = S[:got, :N_MEASUREMENT] + (noise[d : got + d] if noise is not None else 0.0)
+        call = time.perf_counter()
+        res = adapter(meas[:, MEASUREMENT["q_M"]], meas[:, MEASUREMENT["dq_M"]],
+                      L[:got, CONTROL_LOG["u_motor"]], T)  # fmt: skip
+        total = time.perf_counter() - call
+        adaptation = {**res.record, "total_s": total, "t_e_nominal": trajectory.duration,
+                      "identify_at_s": float(t[k_id]),
+                      "switch_at_s": float(t[k_switch])}  # fmt: skip
+        late = total > adapter.budget
+        if res.law is None or res.trajectory is None or late:
+            adaptation.update(fell_back=True, t_e_adapted=trajectory.duration)
+            if late:
+                adaptation["reason"] = (f"the adaptation took {total:.3f} s, more than its "
+                                        f"{adapter.budget:g} s budget")  # fmt: skip
+        else:
+            used, trajectory = res.law, res.trajectory
+            n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
+            n_used = n_settle + n_motion + n_hold
+            if n_used > n:
+                raise ValueError(f"the adapted trajectory ({trajectory.duration:.4g} s) is longer "
+                                 f"than the adapter's max_stretch allows")  # fmt: skip
+            R_new, z, flat = _references(used, trajectory, t[:n_used], opt, d, T)
+            R[k_switch:n_used] = R_new[k_switch:]
+            g_in[:] = used.gain_vector()
+            adaptation.update(fell_back=False, t_e_adapted=trajectory.duration)
+        run(k_id, k_switch)
+        run(k_switch, n_used)
+    else:
+        run(0, n)
+    if n_used < n:
+        plant.truncate(n_used)
+        t, L = t[:n_used], L[:n_used]
+        z = z[:, :n_used]
+        flat = {k: v[:n_used] for k, v in flat.items()}
+    plant.check(n_used)
     loop = time.perf_counter() - wall0
+    n = n_used
     U, QE, DQE = (L[:, CONTROL_LOG[f]] for f in ("u_motor", "Q_A_est", "dQ_A_est"))
 
+    model = used.model
     out = plant.results(t)
     qpos = out.pop("qpos", None)
     imu = model.imu(z[0], z[1], z[2])
@@ -552,7 +670,7 @@ def simulate(
     )
     meta = {
         "plant": plant.describe(),
-        "controller": law.describe(),
+        "controller": used.describe(),
         "trajectory": trajectory.meta,
         "trajectory_duration_s": trajectory.duration,
         "cycle_s": T,
@@ -570,9 +688,11 @@ def simulate(
         "loop_realtime_factor": n * T / loop,
         "compiled_loop": cycles is not None,
     }
+    if adaptation is not None:
+        meta["adaptation"] = adaptation
     log.info(
         "%s on %s: %.2f s simulated in %.2f s (%.1fx real time)",
-        law.name,
+        used.name,
         plant.name,
         n * T,
         wall,

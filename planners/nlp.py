@@ -51,7 +51,7 @@ def nlp_solver(
     the linear ones first), its derivatives assembled from the compiled point blocks."""
     N, nw, d = grid.N, grid.nw, grid.d
     x = ca.MX.sym("x", nw)
-    p = ca.MX.sym("p", 0)
+    p = ca.MX.sym("p", 2)  # the payload theta: a parameter, so a new payload builds nothing
     lam_f = ca.MX.sym("lam_f")
     nu = 6 * d + 1
     n_pts = grid.n_full
@@ -68,12 +68,12 @@ def nlp_solver(
     lam_g = ca.MX.sym("lam_g", len(keep))
     U = ca.reshape(ca.mtimes(assembly.to_casadi(P), x), nu, n_pts)
     par = ("thread", THREADS) if THREADS > 1 else ("serial",)
-    G = full.g.map(n_pts, *par)(U)
+    G = full.g.map(n_pts, *par)(U, p)
     g_expr = ca.vertcat(ca.mtimes(D, x) - b, ca.mtimes(assembly.to_casadi(select), ca.vec(G)))
-    J_expr = ca.vertcat(D, jac_map.apply(full.jac.map(n_pts, *par)(U).nz[:]))
+    J_expr = ca.vertcat(D, jac_map.apply(full.jac.map(n_pts, *par)(U, p).nz[:]))
     # lam^T (scale * g) = (scale * lam)^T g: the compiled Hessian takes scaled multipliers
     L = ca.reshape(ca.mtimes(assembly.to_casadi(select.T), lam_g[grid.n_lin :]), full.m, n_pts)
-    H_pts = full.hess.map(n_pts, *par)(U, L)
+    H_pts = full.hess.map(n_pts, *par)(U, p, L)
     H_expr = hess_map.apply(ca.vertcat(H_pts.nz[:], lam_f))
     e0 = np.zeros(nw)
     e0[0] = 1.0
@@ -114,4 +114,4 @@ def nlp_solver(
                      "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-6}  # fmt: skip
         user = {k if k.startswith("ipopt.") else f"ipopt.{k}" for k in options.ipopt}
         ipopt_opts.update({k: v for k, v in warm_opts.items() if k not in user})
-    return ca.nlpsol("timeopt", "ipopt", {"x": x, "f": f_expr, "g": g_expr}, ipopt_opts)
+    return ca.nlpsol("timeopt", "ipopt", {"x": x, "p": p, "f": f_expr, "g": g_expr}, ipopt_opts)

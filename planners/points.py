@@ -60,8 +60,10 @@ def limits_of(limits: Mapping[str, FloatArray], names: Sequence[str]) -> FloatAr
 @dataclass(frozen=True)
 class PointType:
     """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
-    u = (s_0..s_4, T, s_4 left) in one vector: g(u), J(u) = dg/du, H(u, lam) = d^2 (lam^T g) /
-    du^2. The rows (:func:`point_rows`) are the bounded quantities, the problem's extra rows,
+    u = (s_0..s_4, T, s_4 left) in one vector and the payload theta (2,) of
+    :data:`flexsim.reduced.PAYLOAD_KEYS`: g(u, theta), J(u, theta) = dg/du, H(u, theta, lam) =
+    d^2 (lam^T g) / du^2 (theta is the NLP's parameter: a new payload compiles nothing). The
+    rows (:func:`point_rows`) are the bounded quantities, the problem's extra rows,
     then :data:`CONTROL_DEPENDENT` with the control of the interval before the point (a node's
     left side). The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound)
     normalises them in the NLP (:meth:`with_limits`), so the compiled code does not depend on
@@ -92,7 +94,7 @@ class PointType:
         return dataclasses.replace(self, scale=scale)
 
 
-def point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
+def point_functions(name: str, u: ca.SX, theta: ca.SX, rows: ca.SX) -> list[ca.Function]:
     # common terms merged before differentiating: the left-side rows repeat most of the
     # right-side ones, and each copy would get its own derivative code
     rows = ca.cse(rows)
@@ -100,21 +102,29 @@ def point_functions(name: str, u: ca.SX, rows: ca.SX) -> list[ca.Function]:
     # structural zeros stay out (a point's rows depend on 61 % of its inputs, PTPTOM): fewer
     # entries to evaluate and a sparser KKT system
     J = ca.cse(ca.jacobian(rows, u))
+    J_theta = ca.jacobian(rows, theta)
     H = ca.hessian(ca.dot(lam, rows), u)[0]
     out = ca.SX.sym("out", rows.shape[0])
     return [
-        ca.Function(f"{name}_g", [u], [rows]),
+        ca.Function(f"{name}_g", [u, theta], [rows]),
         # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
         # builds for the final multipliers) exists for the compiled function too; the NLP's
         # Jacobian calls the same code (one copy: it is a quarter of the library)
-        ca.Function(f"jac_{name}_g", [u, out], [J], ["i0", "out_o0"], ["jac_o0_i0"]),
-        ca.Function(f"{name}_hess", [u, lam], [ca.cse(H)]),
+        ca.Function(
+            f"jac_{name}_g",
+            [u, theta, out],
+            [J, J_theta],
+            ["i0", "i1", "out_o0"],
+            ["jac_o0_i0", "jac_o0_i1"],
+        ),
+        ca.Function(f"{name}_hess", [u, theta, lam], [ca.cse(H)]),
     ]
 
 
-def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX]:
-    """(u, rows): the symbolic point input and its constraint rows (bounded quantities in
-    physical units, the problem's extra rows, then Q_M,motor and d2Q_A on the left side).
+def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(u, theta, rows): the symbolic point input, the payload and the constraint rows
+    (bounded quantities in physical units, the problem's extra rows, then Q_M,motor and d2Q_A
+    on the left side).
 
     The control jumps at a node, and only Q_M and d2Q_A depend on it (affinely, through the
     fourth derivative), so the left side of a node is six more rows of the same point: one
@@ -126,11 +136,12 @@ def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX,
     s = [u[j * d : (j + 1) * d] for j in range(5)]
     s_left = [*s[:4], u[5 * d + 1 :]]
     names = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
-    flat = model.functions["flat"]
+    flat = model.parametric["flat"]
+    theta = ca.SX.sym("theta", 2)
 
     def outputs(sj: list[Any]) -> tuple[list[Any], dict[str, Any]]:
         z = problem.z_of([sj[j] / T**j for j in range(5)])
-        return z, dict(zip(names, flat(*z), strict=True))
+        return z, dict(zip(names, flat(*z, theta), strict=True))
 
     z, f = outputs(s)
     quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
@@ -139,7 +150,7 @@ def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX,
     if problem.extra is not None:
         rows = ca.vertcat(rows, problem.extra(s)[0])
     left = outputs(s_left)[1]
-    return u, ca.vertcat(rows, *[left[n] for n in CONTROL_DEPENDENT])
+    return u, theta, ca.vertcat(rows, *[left[n] for n in CONTROL_DEPENDENT])
 
 
 def point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> PointType:
@@ -164,8 +175,9 @@ def point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> PointTyp
     # this module, the problems' chains and everything they import (the model, kinematics,
     # paths): a change in any of them builds the rows anew
     code = source_digest(__name__, "flexsim.planners.problems")
-    # the bounds only scale the rows (outside the compiled code): changing one recompiles nothing
-    params = model.params.digest(without=("limits.",))
+    # the bounds only scale the rows and the payload is an input (outside the compiled code):
+    # changing either recompiles nothing
+    params = model.params.digest(without=("limits.", "payload."))
     key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
     name = f"{problem.kind}_point"
     names = [f"{name}_g", f"jac_{name}_g", f"{name}_hess"]
@@ -176,7 +188,9 @@ def point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> PointTyp
     lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
     g, jac_g, hess = (lib[n] for n in names)
     u = ca.MX.sym("u", g.size1_in(0))
-    jac = ca.Function(f"{name}_jac", [u], [jac_g(u, ca.MX.zeros(g.size1_out(0)))])
+    theta = ca.MX.sym("theta", g.size1_in(1))
+    jac = ca.Function(f"{name}_jac", [u, theta],
+                      [jac_g(u, theta, ca.MX.zeros(g.size1_out(0)))[0]])  # fmt: skip
     return PointType(g, jac, hess, lb, ub, np.ones(lb.size), n_extra).with_limits(
         model_limits(model)
     )

@@ -8,20 +8,24 @@ checked at the solution (:func:`solve`).
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import signal
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import Any
 
+import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.chain import ChainSpline
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.nlp import nlp_solver
-from flexsim.planners.points import point_type_for
+from flexsim.planners.points import PointType, point_type_for
 from flexsim.planners.problem import (
     PlannerOptions,
     PlanningError,
@@ -132,6 +136,34 @@ def interruptible() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+#: NLP solvers kept per robot (shared by its payloads): the most recent ones
+SOLVER_CACHE = 8
+
+
+def _cached_solver(model: ReducedModel, full: PointType, grid: Grid, P: Any, D: ca.DM,
+                   b: ca.DM, keep: IntArray, options: PlannerOptions,
+                   warm: bool) -> ca.Function:  # fmt: skip
+    """:func:`nlp_solver`, built once per NLP and kept with the model's shared functions: the
+    payload is the NLP's parameter, so a replan for another payload (same grid, same rows)
+    reuses the solver instead of building it again (0.1-0.2 s at N = 200)."""
+    h = hashlib.sha256()
+    for a in (P.data, P.indices, P.indptr, np.asarray(D.nonzeros()), np.asarray(b).ravel(),
+              keep, full.scale, full.lb, full.ub):  # fmt: skip
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(f"{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
+             f"{options.regularization}|{sorted(options.ipopt.items())}".encode())  # fmt: skip
+    cache: OrderedDict[str, ca.Function] = model._shared.setdefault("nlp_solvers", OrderedDict())
+    key = h.hexdigest()
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    solver = nlp_solver(full, grid, P, D, b, keep, options, warm=warm)
+    cache[key] = solver
+    while len(cache) > SOLVER_CACHE:
+        cache.popitem(last=False)
+    return solver
+
+
 def solve(
     problem: TimeOptimalProblem,
     model: ReducedModel,
@@ -176,7 +208,11 @@ def solve(
     x0, lam0, lamx0 = _initial_point(problem, grid, bounded, warm_start, initial)
     keep = bounded
     if lam0 is not None and options.screen_margin is not None:
-        keep = rows.near(row_values(full, P, D, b, x0), options.screen_margin)
+        # screened with the payload the warm start was solved for: a replan for another
+        # payload keeps the same rows, so its NLP is the one already built (solver cache)
+        assert warm_start is not None
+        theta0 = np.asarray(warm_start.solution.get("theta", model.payload), dtype=float)
+        keep = rows.near(row_values(full, P, D, b, x0, theta0), options.screen_margin)
     lbx = -np.inf * np.ones(grid.nw)
     ubx = np.inf * np.ones(grid.nw)
     lbx[0] = 1e-3  # positive duration
@@ -186,7 +222,7 @@ def solve(
     while True:
         say(f"{problem.kind}: building the NLP (N = {N}, {grid.nw} variables, {keep.size} of "
             f"{bounded.size} constraints)")  # fmt: skip
-        solver = nlp_solver(full, grid, P, D, b, keep, options, warm=lam0 is not None)
+        solver = _cached_solver(model, full, grid, P, D, b, keep, options, lam0 is not None)
         t1 = time.perf_counter()
         build_s += t1 - t0
         say(f"{problem.kind}: solving with IPOPT")
@@ -194,7 +230,8 @@ def solve(
         if lam0 is not None and lamx0 is not None:
             duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
         with interruptible():
-            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=rows.lb[keep], ubg=rows.ub[keep], **duals)
+            sol = solver(x0=x0, p=model.payload, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
+                         ubg=rows.ub[keep], **duals)  # fmt: skip
         t0 = time.perf_counter()
         last_s = t0 - t1
         solve_s += last_s
@@ -225,7 +262,7 @@ def solve(
         if keep.size == bounded.size:
             break
         # every row left out must hold at the solution (IPOPT's own tolerance on the others)
-        values = row_values(full, P, D, b, xs)
+        values = row_values(full, P, D, b, xs, model.payload)
         left_out = np.setdiff1d(bounded, keep)
         excess = np.maximum(values - rows.ub, rows.lb - values)[left_out]
         if np.max(excess) <= 0.0:
@@ -253,6 +290,7 @@ def solve(
     info = SolveInfo(
         status=SolveStatus.from_ipopt(status), ipopt_status=status, iterations=iters,
         build_s=build_s, solve_s=solve_s, eval_s=evals, screen=rounds, unshaped=unshaped,
-        solution={"x": xs, "lam_g": lam, "lam_x": lamx, "bounded": bounded, "T": t_e}, N=N,
+        solution={"x": xs, "lam_g": lam, "lam_x": lamx, "bounded": bounded, "T": t_e,
+                  "theta": model.payload}, N=N,
     )  # fmt: skip
     return float(spline.T), spline, info

@@ -289,13 +289,13 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
 
 
 def row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
-                w: FloatArray) -> FloatArray:  # fmt: skip
-    """Every constraint row at the decision vector ``w``, the point rows divided by their
-    bounds (as in the NLP)."""
+                w: FloatArray, theta: FloatArray) -> FloatArray:  # fmt: skip
+    """Every constraint row at the decision vector ``w`` and payload ``theta``, the point
+    rows divided by their bounds (as in the NLP)."""
     nu = full.g.size1_in(0)
     n_pts = P.shape[0] // nu
     U = (P @ w).reshape(n_pts, nu).T
-    G = np.asarray(full.g.map(n_pts)(ca.DM(U))) * full.scale[:, None]
+    G = np.asarray(full.g.map(n_pts)(ca.DM(U), ca.DM(theta))) * full.scale[:, None]
     lin = np.asarray(ca.mtimes(D, ca.DM(w)) - b).ravel()
     return np.concatenate([lin, G.T.ravel()])
 

@@ -206,7 +206,7 @@ def test_repeated_rows_are_evaluated_once_with_the_same_result(
         rows.append(len(a[0]))
         return inner(*a)
 
-    monkeypatch.setitem(model.__dict__, "flat_compiled", counting)  # a frozen dataclass
+    monkeypatch.setitem(model._shared, "flat_compiled", counting)  # shared by every payload
     out = model.flat_outputs(zr)
     assert rows == [6]
     for i in range(zr.shape[1]):

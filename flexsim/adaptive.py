@@ -1,0 +1,129 @@
+"""The adaptive run: weigh the payload in the settle phase, re-time the plan, re-arm the controller.
+
+:class:`PayloadAdapter` is the :class:`flexsim.sim.Adapter` of ``flexsim simulate --adaptive``
+and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulate` ``window`` seconds
+into the settle phase, it
+
+1. identifies the payload (mass, and its offset along the tip axis where identifiable) from
+   the motor angles, speeds and commands the controller has (:mod:`flexsim.controllers.payload`);
+2. re-times the nominal plan for the identified model so every bound it was planned with holds
+   (:mod:`flexsim.planners.rescale`; a warm-started re-solve takes seconds, see
+   docs/adaptive.md);
+3. re-arms the controller: the identified model's feed-forward (eqs. 15-16), its lumped masses
+   for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
+
+Every step runs on the payload-parametric compiled code of the nominal model
+(:meth:`flexsim.reduced.ReducedModel.with_payload`). A failed step (an unidentifiable payload,
+no feasible re-timing) gives no controller: the nominal plan runs and the record says why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexsim.controllers.estimator import fit_lumped_masses
+from flexsim.controllers.gains import design_gains
+from flexsim.controllers.laws import ControlLaw
+from flexsim.controllers.payload import IdentificationError, identify_payload
+from flexsim.planners.problem import InfeasibleProblemError
+from flexsim.planners.rescale import retime
+from flexsim.sim import Adaptation
+from flexsim.trajectory import Trajectory
+
+__all__ = ["AdaptOptions", "PayloadAdapter"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AdaptOptions:
+    """Times in s. With the default 0.3 s settle phase: identify on [-0.3, -0.2) s, take over
+    at -0.02 s (0.18 s of computing), the motion starts at 0."""
+
+    window: float = 0.1  # of the settle phase the identification uses, from its start
+    budget: float = 0.18  # wall time the adaptation may take
+    max_stretch: float = 4.0  # the longest re-timed plan, x the nominal duration
+    identify_offset: bool = True  # try the centre-of-mass offset too (else the file's)
+
+    def __post_init__(self) -> None:
+        for k in ("window", "budget"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"adaptation {k} must be a finite time > 0 s, got {v}")
+        if not (math.isfinite(self.max_stretch) and self.max_stretch >= 1):
+            raise ValueError(f"max_stretch must be >= 1, got {self.max_stretch}")
+
+    @property
+    def settle_needed(self) -> float:
+        """The shortest settle phase these options fit in [s]."""
+        return self.window + self.budget + 0.004
+
+
+class PayloadAdapter:
+    """Identify, re-time, re-arm (module doc) for ``law`` running ``trajectory``."""
+
+    def __init__(
+        self, law: ControlLaw, trajectory: Trajectory, options: AdaptOptions | None = None
+    ) -> None:
+        self.law = law
+        self.trajectory = trajectory
+        self.options = options or AdaptOptions()
+
+    @property
+    def window(self) -> float:
+        return self.options.window
+
+    @property
+    def budget(self) -> float:
+        return self.options.budget
+
+    @property
+    def max_stretch(self) -> float:
+        return self.options.max_stretch
+
+    def __call__(
+        self, q_M: FloatArray, dq_M: FloatArray, u_motor: FloatArray, cycle: float
+    ) -> Adaptation:
+        nominal = self.law.model
+        t0 = time.perf_counter()
+        record: dict[str, Any] = {"method": "identify at rest, re-time the plan, re-arm"}
+        try:
+            tol = 0.01 if self.options.identify_offset else 0.0
+            est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)
+        except IdentificationError as e:
+            record.update(identify_s=time.perf_counter() - t0, reason=str(e),
+                          payload_identified_kg=None, payload_sigma_kg=None)  # fmt: skip
+            return Adaptation(None, None, record)
+        t1 = time.perf_counter()
+        record.update(est.as_dict(), identify_s=t1 - t0)
+        rated = float(nominal.params.payload_max_mass)
+        if est.mass > rated + 3 * est.mass_sigma:
+            record["reason"] = (f"identified payload {est.mass:.3f} +- {est.mass_sigma:.3f} kg "
+                                f"is beyond the robot's rated {rated:g} kg")  # fmt: skip
+            return Adaptation(None, None, record)
+        model = nominal.with_payload(min(est.mass, rated), est.com_offset)
+        try:
+            plan = retime(model, self.trajectory, max_stretch=self.options.max_stretch)
+        except (InfeasibleProblemError, ValueError) as e:
+            record.update(replan_s=time.perf_counter() - t1, reason=str(e))
+            return Adaptation(None, None, record)
+        t2 = time.perf_counter()
+        record.update(replan_s=t2 - t1, stretch=plan.stretch, bounds_lifted=plan.lifted,
+                      worst_bound_pct=plan.worst_pct)  # fmt: skip
+        base = self.law
+        gains = design_gains(model)
+        if base.name == "pd":
+            gains = gains.without_torque_feedback()
+        law = ControlLaw(name=base.name, model=model, gains=gains,
+                         masses=fit_lumped_masses(model), dQ_filter=base.dQ_filter,
+                         gravity_compensation=base.gravity_compensation,
+                         torque_reference=base.torque_reference,
+                         info={**base.info, "adapted_payload_kg": est.mass})  # fmt: skip
+        record["rearm_s"] = time.perf_counter() - t2
+        return Adaptation(law, plan.trajectory, record)

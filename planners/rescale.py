@@ -1,0 +1,155 @@
+"""A plan re-timed for another payload: the fast replan of the adaptive run.
+
+A time-optimal plan's warm-started re-solve for a changed payload takes 2-15 s on this
+machine (60-345 IPOPT iterations, docs/adaptive.md), far beyond the settle phase. Within it,
+the plan is re-timed instead: z(t) -> z(t / lambda), the path and the shape of the motion
+kept, every derivative scaled by lambda^-k. The smallest lambda for which every bound the plan
+was planned with holds on the identified model is found by bisection over the exact scaled
+samples (z_k(lambda t_j) = lambda^-k z_k(t_j)); the new trajectory is then sampled from the
+plan's chain re-timed the same way, so it is exact between samples too. It is feasible, not
+time-optimal: for a heavier payload the re-timed plan is slower than a re-solve would be
+(``flexsim plan --payload`` gives the optimum).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexsim.chain import ChainSpline, PlanChain
+from flexsim.planners.bounds import dense_check
+from flexsim.planners.problem import InfeasibleProblemError
+from flexsim.reduced import ReducedModel
+from flexsim.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
+
+__all__ = ["Retimed", "retime", "retimed_trajectory"]
+
+FloatArray = NDArray[np.float64]
+
+#: every this many samples in the bisection (the chosen lambda is checked on every sample)
+SEARCH_STRIDE = 4
+#: bisection steps: lambda to within 2e-6 of the smallest feasible one
+STEPS = 20
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """A re-timed plan: the trajectory, its stretch lambda and the worst bound excess [%]."""
+
+    trajectory: Trajectory
+    stretch: float
+    worst_pct: float
+    bounds: tuple[str, ...]
+    #: bounds raised to the static need of the payload (name -> per-axis value)
+    lifted: dict[str, list[float]]
+
+
+def _scales(lam: float) -> FloatArray:
+    return np.asarray(lam ** -np.arange(5.0))
+
+
+class _RetimedChain:
+    """A plan chain re-timed by lambda as a flat-output source (:func:`sample_trajectory`)."""
+
+    def __init__(self, chain: PlanChain, lam: float, kinematics: Any) -> None:
+        s = chain.spline
+        nodes = s.nodes * _scales(lam)[:4, None]
+        spline = ChainSpline(s.T * lam, nodes, s.u * lam**-4)
+        self.chain = PlanChain(spline, chain.variable, chain.line, chain.t0 * lam)
+        self.kinematics = kinematics
+
+    @property
+    def duration(self) -> float:
+        return float(self.chain.spline.T)
+
+    def flat_output(self, t: FloatArray) -> FloatArray:
+        return self.chain.flat_output(np.asarray(t) + self.chain.t0, self.kinematics)
+
+    def describe(self) -> dict[str, Any]:
+        return {}
+
+
+def retimed_trajectory(model: ReducedModel, trajectory: Trajectory, lam: float) -> Trajectory:
+    """``trajectory`` re-timed by ``lam`` (> 0) and filled from ``model``'s flatness maps; from
+    its chain where it has one (exact), else from its samples re-timed."""
+    if not (math.isfinite(lam) and lam > 0):
+        raise ValueError(f"the stretch must be a finite number > 0, got {lam}")
+    meta = {**trajectory.meta, "retimed": {"stretch": lam, "from_t_e": trajectory.duration}}
+    c = trajectory.chain
+    if c is None:
+        z = trajectory.z * _scales(lam)[:, None, None]
+        return trajectory_from_samples(model, trajectory.t * lam, z, meta)
+    src = _RetimedChain(c, lam, model.kinematics)
+    out = sample_trajectory(model, src, meta=meta)
+    t0 = src.chain.t0
+    return Trajectory(**{**out.arrays(), "t": out.t + t0}, meta=out.meta, chain=src.chain)
+
+
+def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 4.0) -> Retimed:
+    """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
+    with (its ``meta``: ``limits``, ``violations_pct``) on ``model`` (the identified one):
+    the smallest lambda in [1 / max_stretch, max_stretch] whose worst excess is no more than
+    the plan's own on its model (module doc).
+
+    Raises:
+        ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
+        InfeasibleProblemError: no lambda up to ``max_stretch`` meets the bounds (names them).
+    """
+    meta = trajectory.meta
+    if "limits" not in meta or "violations_pct" not in meta:
+        raise ValueError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
+                         "holds no 'limits' / 'violations_pct'")  # fmt: skip
+    if meta.get("shaper"):
+        raise ValueError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
+                         "to the mode's period, which re-timing would stretch")  # fmt: skip
+    if not (math.isfinite(max_stretch) and max_stretch >= 1):
+        raise ValueError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
+    names = tuple(meta["violations_pct"])
+    limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
+    # at rest only gravity acts: a static Q_M beyond the drive cannot be moved at all; a static
+    # Q_A beyond the elastic bound is met by no plan on this path, so that bound is lifted to
+    # the static need (the dynamic part stays bounded) and the result says so
+    Q_static = np.abs(model.static_torque(trajectory.q_A[::SEARCH_STRIDE]))
+    need_motor = Q_static.max(axis=0) / np.asarray(model.params.drives.gear_ratio, dtype=float)
+    if np.any(need_motor > limits["Q_M_motor"]):
+        raise InfeasibleProblemError(
+            f"payload {model.params.payload_mass:g} kg: holding the path at rest needs "
+            f"{need_motor.round(3).tolist()} N m motor side, beyond the drives' "
+            f"{limits['Q_M_motor'].tolist()} N m; no plan can move it"
+        )
+    lifted: dict[str, list[float]] = {}
+    if "Q_A" in names and np.any(Q_static.max(axis=0) > limits["Q_A"]):
+        limits["Q_A"] = np.maximum(limits["Q_A"], Q_static.max(axis=0) * (1 + 1e-3))
+        lifted["Q_A"] = limits["Q_A"].tolist()
+    allowed = max(0.0, max(meta["violations_pct"].values())) + 1e-3
+    z = trajectory.z
+
+    def worst(lam: float, stride: int = SEARCH_STRIDE) -> dict[str, float]:
+        zs = z[:, ::stride] * _scales(lam)[:, None, None]
+        return dense_check(model, zs, names, limits)
+
+    lo, hi = 1.0 / max_stretch, max_stretch
+    at_hi = worst(hi)
+    if max(at_hi.values()) > allowed:
+        bad = ", ".join(f"{k} by {v:.1f} %" for k, v in at_hi.items() if v > allowed)
+        raise InfeasibleProblemError(
+            f"no re-timing up to {max_stretch:g}x the plan's {trajectory.duration:.4g} s meets "
+            f"the bounds with payload {model.params.payload_mass:g} kg ({bad})"
+        )
+    if max(worst(lo).values()) <= allowed:
+        hi = lo
+    else:
+        for _ in range(STEPS):
+            mid = math.sqrt(lo * hi)
+            if max(worst(mid).values()) > allowed:
+                lo = mid
+            else:
+                hi = mid
+    lam = hi
+    traj = retimed_trajectory(model, trajectory, lam)
+    final = dense_check(model, traj.z, names, limits)
+    return Retimed(traj, lam, max(final.values()), names, lifted)
