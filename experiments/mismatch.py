@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from flexsim._exports import require
+from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
@@ -73,6 +74,11 @@ METRICS = (
 )
 
 
+#: what an adaptive study adds to each row (from the run's ``adaptation`` record; its wall
+#: times stay out, so the table is the same on any machine unless a run fell back for time)
+ADAPTIVE_COLUMNS = ("payload_identified_kg", "stretch", "fell_back")
+
+
 class StudyMismatchError(ValueError):
     """The output folder holds a different study (other spec, seed, samples or cases)."""
 
@@ -89,8 +95,14 @@ class StudyConfig:
     settle: float = 0.1
     hold: float = RESIDUAL_WINDOW + 0.1
     params_path: str | None = None
+    #: every run weighs its payload in the settle phase and re-times its plan
+    #: (:mod:`flexsim.adaptive`); needs ``settle`` >= ADAPTIVE_SETTLE
+    adaptive: bool = False
 
     def __post_init__(self) -> None:
+        if self.adaptive and self.settle < ADAPTIVE_SETTLE:
+            raise ValueError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
+                             f"re-time, re-arm, blend in), got {self.settle} s")  # fmt: skip
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
             raise ValueError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
@@ -126,7 +138,7 @@ class StudyConfig:
 
 
 #: the table's own columns, which a spec parameter may not be named
-RESERVED_COLUMNS = frozenset({"sample", "case", "error", *METRICS})
+RESERVED_COLUMNS = frozenset({"sample", "case", "error", *METRICS, *ADAPTIVE_COLUMNS})
 #: the most samples a study may ask for (each runs every case: hours at 1e4 on two cores)
 MAX_SAMPLES = 100_000
 
@@ -167,7 +179,8 @@ def _model_bytes(params: RobotParams) -> bytes:
 
 
 def table_columns(config: StudyConfig) -> list[str]:
-    return ["sample", "case", *(p.name for p in config.spec), *METRICS, "error"]
+    extra = list(ADAPTIVE_COLUMNS) if config.adaptive else []
+    return ["sample", "case", *(p.name for p in config.spec), *METRICS, *extra, "error"]
 
 
 @dataclass(frozen=True)
@@ -226,8 +239,12 @@ def run_case(
     real = real or _real_robot(task)
     opts = SimOptions(settle=task.config.settle, hold=task.config.hold,
                       sensor_delay=real.sensor_delay, record_qpos=record_qpos)  # fmt: skip
-    run = simulate(MjcfPlant(real.robot, record_qpos=record_qpos), make_controller("ac", model),
-                   trajectory, opts)  # fmt: skip
+    law = make_controller("ac", model)
+    adapter = None
+    if task.config.adaptive:
+        adapter = PayloadAdapter(law, trajectory)
+    run = simulate(MjcfPlant(real.robot, record_qpos=record_qpos), law, trajectory, opts,
+                   adapter=adapter)  # fmt: skip
     return run, real
 
 
@@ -241,9 +258,17 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
             real = real or _real_robot(task)
             run, _ = run_case(task, trajectories[case], real=real)
             row.update(_row_metrics(run, real.params))
+            if task.config.adaptive:
+                a = run.meta["adaptation"]
+                m = a.get("payload_identified_kg")
+                row.update(payload_identified_kg=math.nan if m is None else m,
+                           stretch=a.get("stretch", 1.0) if not a["fell_back"] else 1.0,
+                           fell_back=int(a["fell_back"]))  # fmt: skip
             row["error"] = ""
         except (SimulationUnstableError, ParameterError, ValueError, RuntimeError) as e:
             row.update({k: math.nan for k in METRICS})
+            if task.config.adaptive:
+                row.update({k: math.nan for k in ADAPTIVE_COLUMNS})
             row["t_e"] = trajectories[case].duration
             row["error"] = f"{type(e).__name__}: {e}".replace("\n", " ")
         rows.append(row)

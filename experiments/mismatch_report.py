@@ -10,6 +10,7 @@ and the share of samples whose true bending stress exceeds sigma_max.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +22,11 @@ from flexsim.atomic import atomic_write_text
 from flexsim.experiments.common import figure_layout, save_figure, write_summary
 from flexsim.experiments.mismatch import METRICS, SampleTask, StudyConfig, run_case
 from flexsim.experiments.study_table import read_rows
+from flexsim.files import read_json
 from flexsim.rerun_log import write_rrd
 from flexsim.trajectory import Trajectory
 
-__all__ = ["analyse", "report"]
+__all__ = ["analyse", "compare_studies", "report", "study_label"]
 
 #: metrics drawn and ranked, with their units
 SHOWN = {
@@ -101,8 +103,13 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
                     rho[p].append(float(spearmanr(x, y).statistic))
         mean = {p: float(np.mean(v)) if v else math.nan for p, v in rho.items()}
         sensitivity[m] = dict(sorted(mean.items(), key=lambda kv: -abs(np.nan_to_num(kv[1]))))
+    fell_back = None
+    if config.adaptive:
+        ok = [r for r in rows if not r["error"]]
+        fell_back = float(np.mean([float(r["fell_back"]) for r in ok])) if ok else math.nan
     return {"stats": stats, "failed": failed, "robustness": robustness,
-            "sensitivity": sensitivity, "rows": len(rows)}  # fmt: skip
+            "sensitivity": sensitivity, "rows": len(rows),
+            "fell_back_share": fell_back}  # fmt: skip
 
 
 def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str, Any]) -> Any:
@@ -153,7 +160,12 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         "",
         f"{config.samples} samples (Latin hypercube, seed {config.seed}) x {len(config.cases)} "
         f"cases = {a['rows']} runs; failed runs: {sum(a['failed'].values())}. Plans N = "
-        f"{config.grid}, nominal; the MJCF robot perturbed per sample.",
+        f"{config.grid}, nominal; the MJCF robot perturbed per sample"
+        + (
+            "; every run adaptive (payload identified in the settle phase, plan re-timed)."
+            if config.adaptive
+            else "."
+        ),
         "",
         "## Robustness: 95th percentile over the samples, with / without the elastic bounds",
         "",
@@ -187,9 +199,61 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         lines += ["", f"Worst case (largest residual vibration): sample {w['sample']}, "
                       f"{w['case']}, {float(w['residual_vibration']):.3f} m/s^2"
                       + (f", replayed in [{rrd}]({rrd})." if rrd else ".")]  # fmt: skip
+    if "comparison" in summary:
+        lines += _comparison_markdown(summary["comparison"])
     lines += ["", f"Table: [{files['table']}]({files['table']}), figure: "
               f"[{files['png']}]({files['png']})."]  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def study_label(config: dict[str, Any]) -> str:
+    """What a study is, in the comparison's words: adaptive, payload known or unknown."""
+    if config.get("adaptive"):
+        return "payload unknown, adaptive"
+    keys = {p["key"] for p in config.get("spec", [])}
+    return "payload unknown" if "payload.mass" in keys else "payload known"
+
+
+def compare_studies(folders: Sequence[Path]) -> dict[str, Any]:
+    """Side by side (``summary.json`` of each study folder): per planner, the elastic case's
+    p95 residual vibration and share of samples with sigma_b > sigma_max, and for an adaptive
+    study the share that fell back to the nominal plan."""
+    out: dict[str, Any] = {}
+    for f in folders:
+        summ = read_json(Path(f) / "summary.json", "mismatch summary", ValueError)
+        entry: dict[str, Any] = {"folder": str(f)}
+        for kind, r in summ["analysis"]["robustness"].items():
+            entry[kind] = {
+                "residual_vibration_p95": r["residual_vibration"]["p95_with"],
+                "share_sigma_b_above_max": r["share_sigma_b_above_max"]["with"],
+            }
+        entry["fell_back_share"] = summ["analysis"].get("fell_back_share")
+        out[study_label(summ["config"])] = entry
+    return out
+
+
+def _comparison_markdown(comparison: dict[str, Any]) -> list[str]:
+    kinds = sorted({k for e in comparison.values() for k in e if k in ("pctom", "ptptom")})
+    lines = ["", "## The studies side by side (plans with the elastic bounds)", "",
+             "| study | " + " | ".join(f"{k.upper()} residual p95 [m/s^2] | {k.upper()} share "
+                                        "sigma_b > sigma_max" for k in kinds) + " | fell back |",
+             "| --- |" + " --- | --- |" * len(kinds) + " --- |"]  # fmt: skip
+    for label, e in comparison.items():
+        cells = []
+        for k in kinds:
+            r = e.get(k)
+            cells += (
+                [
+                    f"{r['residual_vibration_p95']:.3f}",
+                    f"{100 * r['share_sigma_b_above_max']:.0f} %",
+                ]
+                if r
+                else ["-", "-"]
+            )
+        fb = e.get("fell_back_share")
+        cells.append("-" if fb is None else f"{100 * fb:.0f} %")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def report(
@@ -198,9 +262,11 @@ def report(
     trajectories: dict[str, Trajectory],
     *,
     replay_worst: bool = True,
+    compare: Sequence[Path] = (),
 ) -> dict[str, Any]:
     """Write ``mismatch.png``, ``worst_case.rrd``, ``summary.json`` and ``summary.md`` from the
-    study table in ``folder``; returns the summary."""
+    study table in ``folder``, with the studies in ``compare`` (their folders) side by side;
+    returns the summary."""
     rows = read_rows(folder / "table.csv")
     analysis = analyse(rows, config)
     fig = _figure(rows, config, analysis)
@@ -218,5 +284,8 @@ def report(
     summary = {"config": config.describe(), "analysis": analysis, "worst": worst, "files": files,
                "layout": layout}  # fmt: skip
     write_summary(folder, summary)
+    if compare:
+        summary["comparison"] = compare_studies([folder, *compare])
+        write_summary(folder, summary)
     atomic_write_text(folder / "summary.md", _markdown(config, summary))
     return summary

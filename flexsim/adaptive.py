@@ -32,27 +32,33 @@ from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
 from flexsim.planners.problem import InfeasibleProblemError
-from flexsim.planners.rescale import retime
+from flexsim.planners.rescale import check_retimable, retime
 from flexsim.sim import Adaptation
 from flexsim.trajectory import Trajectory
 
-__all__ = ["AdaptOptions", "PayloadAdapter"]
+__all__ = ["ADAPTIVE_SETTLE", "AdaptOptions", "PayloadAdapter"]
+
+#: the settle phase of an adaptive run [s]: the default options' window, budget and blend, and
+#: 0.12 s for the arm to come to rest on the new references before the motion
+ADAPTIVE_SETTLE = 0.5
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class AdaptOptions:
-    """Times in s. With the default 0.3 s settle phase: identify on [-0.3, -0.2) s, take over
-    at -0.02 s (0.18 s of computing), the motion starts at 0."""
+    """Times in s. With the adaptive runs' 0.5 s settle phase (:data:`ADAPTIVE_SETTLE`):
+    identify on [-0.5, -0.4) s, compute for up to 0.18 s, blend in over [-0.22, -0.12) s,
+    0.12 s for the arm to settle before the motion starts at 0."""
 
     window: float = 0.1  # of the settle phase the identification uses, from its start
     budget: float = 0.18  # wall time the adaptation may take
+    blend: float = 0.1  # from the nominal references and parameters to the new ones
     max_stretch: float = 4.0  # the longest re-timed plan, x the nominal duration
     identify_offset: bool = True  # try the centre-of-mass offset too (else the file's)
 
     def __post_init__(self) -> None:
-        for k in ("window", "budget"):
+        for k in ("window", "budget", "blend"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"adaptation {k} must be a finite time > 0 s, got {v}")
@@ -62,7 +68,7 @@ class AdaptOptions:
     @property
     def settle_needed(self) -> float:
         """The shortest settle phase these options fit in [s]."""
-        return self.window + self.budget + 0.004
+        return self.window + self.budget + self.blend + 0.004
 
 
 class PayloadAdapter:
@@ -74,6 +80,12 @@ class PayloadAdapter:
         self.law = law
         self.trajectory = trajectory
         self.options = options or AdaptOptions()
+        # what the call evaluates is built here, so the call in the settle phase only evaluates
+        # (the static torques, the path's chain rule, the identification's regressors)
+        check_retimable(trajectory)
+        law.model.static_torque(trajectory.q_A[:1])
+        if trajectory.chain is not None:
+            trajectory.chain.flat_output(trajectory.t[:1], law.model.kinematics)
 
     @property
     def window(self) -> float:
@@ -87,12 +99,16 @@ class PayloadAdapter:
     def max_stretch(self) -> float:
         return self.options.max_stretch
 
+    @property
+    def blend(self) -> float:
+        return self.options.blend
+
     def __call__(
         self, q_M: FloatArray, dq_M: FloatArray, u_motor: FloatArray, cycle: float
     ) -> Adaptation:
         nominal = self.law.model
         t0 = time.perf_counter()
-        record: dict[str, Any] = {"method": "identify at rest, re-time the plan, re-arm"}
+        record: dict[str, Any] = {"replan": "re-timed plan (flexsim.planners.rescale)"}
         try:
             tol = 0.01 if self.options.identify_offset else 0.0
             est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)

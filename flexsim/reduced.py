@@ -217,7 +217,10 @@ class ReducedModel:
         if com_offset is not None:
             over["payload.com_offset"] = float(com_offset)
         params = with_overrides(self.params, over)
-        return dataclasses.replace(self, params=params, _shared=self._shared)
+        other = dataclasses.replace(self, params=params, _shared=self._shared)
+        # the kinematics (and the paths built on it) do not depend on the payload
+        other.__dict__["kinematics"] = self.kinematics
+        return other
 
     def _parametric(self, name: str, build: Callable[[], Any]) -> Any:
         if name not in self._shared:
@@ -310,10 +313,12 @@ class ReducedModel:
     def _theta_rows(self, n: int) -> FloatArray:
         return np.ascontiguousarray(np.broadcast_to(self.payload, (n, 2)))
 
-    @cached_property
+    @property
     def imu_compiled(self) -> MappedEvaluator:
-        """The IMU kinematics of :meth:`imu` compiled to C (cached on disk)."""
-        return MappedEvaluator(compile_function(self.functions["imu"], enabled=self.compiled))
+        """The IMU kinematics of :meth:`imu` compiled to C (cached on disk; the same for every
+        payload)."""
+        return self._parametric("imu_compiled", lambda: MappedEvaluator(
+            compile_function(self._imu_function(), enabled=self.compiled)))  # fmt: skip
 
     def _imu_function(self) -> ca.Function:
         kin = self.kinematics

@@ -513,6 +513,12 @@ class Adapter(Protocol):
         """The longest adapted trajectory, as a multiple of the nominal one."""
         ...
 
+    @property
+    def blend(self) -> float:
+        """Seconds over which the references and the controller's runtime parameters go from
+        the nominal ones to the new ones (a smooth step, so taking over excites no vibration)."""
+        ...
+
     def __call__(
         self, q_M: FloatArray, dq_M: FloatArray, u_motor: FloatArray, cycle: float
     ) -> Adaptation: ...
@@ -532,10 +538,13 @@ def simulate(
     With an ``adapter`` the loop stops ``adapter.window`` seconds into the settle phase and
     hands it the samples the controller has received (with their noise) and the commands it
     gave; if it returns a controller and trajectory within ``adapter.budget`` seconds of wall
-    time, those take over ``budget`` seconds (simulated) later, which must be before the
-    motion starts. The compiled step is the nominal controller's: the new one enters through
-    its runtime parameters (gains, lumped masses) and reference rows. Otherwise the nominal
-    ones run and the record says why (``fell_back``).
+    time (including their reference rows), those take over ``budget`` seconds (simulated)
+    later, blended in over ``adapter.blend`` seconds, all before the motion starts. The
+    compiled step is the nominal controller's: the new one enters through its runtime
+    parameters (gains, lumped masses) and reference rows. Otherwise the nominal ones run and
+    the record says why (``fell_back``). Whether it was late depends on the machine; every
+    other step is deterministic. An adapted run's log is the adapted one's: its duration, and
+    the desired signals of the adapted trajectory and model throughout.
 
     Raises:
         ValueError: a trajectory that does not start and end at rest, or a bad option.
@@ -549,14 +558,15 @@ def simulate(
     n_settle, n_hold = round(opt.settle / T), round(opt.hold / T)
     n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
     n = n_settle + n_motion + n_hold
-    k_id = k_switch = 0
+    k_id = k_switch = k_blended = 0
     if adapter is not None:
         k_id = round(adapter.window / T)
         k_switch = k_id + math.ceil(adapter.budget / T - 1e-9)
-        if k_id <= d or k_switch >= n_settle:
-            raise ValueError(f"the adaptation needs a settle phase longer than its window and "
-                             f"budget ({adapter.window:g} + {adapter.budget:g} s), got "
-                             f"{n_settle * T:g} s")  # fmt: skip
+        k_blended = k_switch + round(adapter.blend / T)
+        if k_id <= d or k_blended >= n_settle:
+            raise ValueError(f"the adaptation needs a settle phase longer than its window, "
+                             f"budget and blend ({adapter.window:g} + {adapter.budget:g} + "
+                             f"{adapter.blend:g} s), got {n_settle * T:g} s")  # fmt: skip
         n = n_settle + math.ceil(trajectory.duration * adapter.max_stretch / T) + 1 + n_hold
     check_memory(n, plant, f"{n * T:.4g} s of simulation")
     t = (np.arange(n, dtype=float) - n_settle) * T
@@ -617,29 +627,49 @@ def simulate(
         call = time.perf_counter()
         res = adapter(meas[:, MEASUREMENT["q_M"]], meas[:, MEASUREMENT["dq_M"]],
                       L[:got, CONTROL_LOG["u_motor"]], T)  # fmt: skip
-        total = time.perf_counter() - call
-        adaptation = {**res.record, "total_s": total, "t_e_nominal": trajectory.duration,
+        adaptation = {**res.record, "t_e_nominal": trajectory.duration,
                       "identify_at_s": float(t[k_id]),
                       "switch_at_s": float(t[k_switch])}  # fmt: skip
+        new_rows = None
+        if res.law is not None and res.trajectory is not None:
+            n_new = n_settle + math.ceil(res.trajectory.duration / T - 1e-9) + 1 + n_hold
+            if n_new > n:
+                raise ValueError(f"the adapted trajectory ({res.trajectory.duration:.4g} s) is "
+                                 "longer than the adapter's max_stretch allows")  # fmt: skip
+            ref0 = time.perf_counter()
+            new_rows = _references(res.law, res.trajectory, t[:n_new], opt, d, T)
+            adaptation["references_s"] = time.perf_counter() - ref0
+        total = time.perf_counter() - call  # as a real-time controller would spend it
+        adaptation["total_s"] = total
         late = total > adapter.budget
-        if res.law is None or res.trajectory is None or late:
+        if new_rows is None or late:
             adaptation.update(fell_back=True, t_e_adapted=trajectory.duration)
             if late:
                 adaptation["reason"] = (f"the adaptation took {total:.3f} s, more than its "
                                         f"{adapter.budget:g} s budget")  # fmt: skip
         else:
+            assert res.law is not None and res.trajectory is not None
             used, trajectory = res.law, res.trajectory
-            n_motion = math.ceil(trajectory.duration / T - 1e-9) + 1
-            n_used = n_settle + n_motion + n_hold
-            if n_used > n:
-                raise ValueError(f"the adapted trajectory ({trajectory.duration:.4g} s) is longer "
-                                 f"than the adapter's max_stretch allows")  # fmt: skip
-            R_new, z, flat = _references(used, trajectory, t[:n_used], opt, d, T)
-            R[k_switch:n_used] = R_new[k_switch:]
-            g_in[:] = used.gain_vector()
-            adaptation.update(fell_back=False, t_e_adapted=trajectory.duration)
+            R_new, z, flat = new_rows
+            n_used = len(R_new)
+            # a quintic smooth step from the nominal to the new references and parameters
+            s = np.linspace(0.0, 1.0, k_blended - k_switch + 1)[1:, None]
+            s = s**3 * (10 - 15 * s + 6 * s**2)
+            blend = slice(k_switch, k_blended)
+            R[blend] = (1 - s) * R[blend] + s * R_new[blend]
+            R[k_blended:n_used] = R_new[k_blended:]
+            g_old, g_new = g_in.copy(), used.gain_vector()
+            adaptation.update(fell_back=False, t_e_adapted=trajectory.duration,
+                              blend_s=(k_blended - k_switch) * T)  # fmt: skip
         run(k_id, k_switch)
-        run(k_switch, n_used)
+        if adaptation["fell_back"]:
+            run(k_switch, n_used)
+        else:
+            for j, k in enumerate(range(k_switch, k_blended)):
+                g_in[:] = (1 - s[j, 0]) * g_old + s[j, 0] * g_new
+                run(k, k + 1)
+            g_in[:] = g_new
+            run(k_blended, n_used)
     else:
         run(0, n)
     if n_used < n:

@@ -22,11 +22,12 @@ from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline, PlanChain
 from flexsim.planners.bounds import dense_check
+from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
 
-__all__ = ["Retimed", "retime", "retimed_trajectory"]
+__all__ = ["Retimed", "check_retimable", "retime", "retimed_trajectory"]
 
 FloatArray = NDArray[np.float64]
 
@@ -59,7 +60,8 @@ class _RetimedChain:
         s = chain.spline
         nodes = s.nodes * _scales(lam)[:4, None]
         spline = ChainSpline(s.T * lam, nodes, s.u * lam**-4)
-        self.chain = PlanChain(spline, chain.variable, chain.line, chain.t0 * lam)
+        # the path (its IK chain rule) does not change with the timing: shared with the plan's
+        self.chain = PlanChain(spline, chain.variable, chain.line, chain.t0 * lam, chain._paths)
         self.kinematics = kinematics
 
     @property
@@ -89,9 +91,20 @@ def retimed_trajectory(model: ReducedModel, trajectory: Trajectory, lam: float) 
     return Trajectory(**{**out.arrays(), "t": out.t + t0}, meta=out.meta, chain=src.chain)
 
 
+def check_retimable(trajectory: Trajectory) -> None:
+    """Raise ValueError unless ``trajectory`` is a plan :func:`retime` can re-time."""
+    meta = trajectory.meta
+    if "limits" not in meta or "elastic_limits" not in meta:
+        raise ValueError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
+                         "holds no 'limits' / 'elastic_limits'")  # fmt: skip
+    if meta.get("shaper"):
+        raise ValueError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
+                         "to the mode's period, which re-timing would stretch")  # fmt: skip
+
+
 def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 4.0) -> Retimed:
     """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
-    with (its ``meta``: ``limits``, ``violations_pct``) on ``model`` (the identified one):
+    with (its ``meta``: ``limits``, ``elastic_limits``) on ``model`` (the identified one):
     the smallest lambda in [1 / max_stretch, max_stretch] whose worst excess is no more than
     the plan's own on its model (module doc).
 
@@ -99,17 +112,13 @@ def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 
         ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
         InfeasibleProblemError: no lambda up to ``max_stretch`` meets the bounds (names them).
     """
+    check_retimable(trajectory)
     meta = trajectory.meta
-    if "limits" not in meta or "violations_pct" not in meta:
-        raise ValueError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
-                         "holds no 'limits' / 'violations_pct'")  # fmt: skip
-    if meta.get("shaper"):
-        raise ValueError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
-                         "to the mode's period, which re-timing would stretch")  # fmt: skip
     if not (math.isfinite(max_stretch) and max_stretch >= 1):
         raise ValueError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
-    names = tuple(meta["violations_pct"])
     limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
+    names = tuple(n for n in BOUND_NAMES if n in limits and np.all(np.isfinite(limits[n]))
+                  and (meta["elastic_limits"] or n not in ELASTIC))  # fmt: skip
     # at rest only gravity acts: a static Q_M beyond the drive cannot be moved at all; a static
     # Q_A beyond the elastic bound is met by no plan on this path, so that bound is lifted to
     # the static need (the dynamic part stays bounded) and the result says so
@@ -125,7 +134,12 @@ def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 
     if "Q_A" in names and np.any(Q_static.max(axis=0) > limits["Q_A"]):
         limits["Q_A"] = np.maximum(limits["Q_A"], Q_static.max(axis=0) * (1 + 1e-3))
         lifted["Q_A"] = limits["Q_A"].tolist()
-    allowed = max(0.0, max(meta["violations_pct"].values())) + 1e-3
+    # no worse than the plan on its own model (its samples hold that model's flat outputs)
+    own = {"Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
+           "dq_M": trajectory.dq_M, "d3q_A": trajectory.d3q_A, "Q_A": trajectory.Q_A,
+           "dQ_A": trajectory.dQ_A}  # fmt: skip
+    allowed = 1e-3 + max(0.0, *(100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
+                                for n in names if n in own))  # fmt: skip
     z = trajectory.z
 
     def worst(lam: float, stride: int = SEARCH_STRIDE) -> dict[str, float]:

@@ -139,7 +139,7 @@ def test_a_late_adaptation_falls_back_to_the_nominal_run(
     model: ReducedModel, plan: Trajectory
 ) -> None:
     law = make_controller("ac", model)
-    opts = SimOptions(settle=0.3, hold=0.2)
+    opts = SimOptions(settle=0.5, hold=0.2)
     nominal = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts)
     late = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
                     adapter=PayloadAdapter(law, plan, AdaptOptions(budget=1e-6)))  # fmt: skip
@@ -153,7 +153,7 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
     params: RobotParams, model: ReducedModel, plan: Trajectory
 ) -> None:
     law = make_controller("ac", model)
-    opts = SimOptions(settle=0.3, hold=1.0, noise=SensorNoise(acc=0.05), record_qpos=False)
+    opts = SimOptions(settle=0.5, hold=1.0, noise=SensorNoise(acc=0.05), record_qpos=False)
     robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=3.0))
     nominal = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts)
     adaptive = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts,
@@ -169,5 +169,5 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
 def test_adaptation_needs_room_in_the_settle_phase(model: ReducedModel, plan: Trajectory) -> None:
     law = make_controller("ac", model)
     with pytest.raises(ValueError, match="settle phase longer"):
-        simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.1, hold=0.0),
+        simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.3, hold=0.0),
                  adapter=PayloadAdapter(law, plan))  # fmt: skip

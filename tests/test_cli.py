@@ -158,3 +158,25 @@ def test_simulate_bad_input(tmp_path: Path) -> None:
     res = _cli("simulate", str(traj), "--controller", "lqr", "--out", str(tmp_path / "r.npz"))
     assert res.returncode == 2 and "invalid choice: 'lqr'" in res.stderr
     assert not (tmp_path / "r.npz").exists()
+
+
+def test_simulate_adaptive_writes_the_adaptation_record(tmp_path: Path) -> None:
+    traj = tmp_path / "p.npz"
+    res = _cli("plan", "pctom", "--grid", "50", "--out", str(traj))
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "run.npz"
+    res = _cli("simulate", str(traj), "--controller", "ac", "--payload", "2", "--hold", "0.2",
+               "--adaptive", "--out", str(out), "--json")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    a = json.loads(res.stdout)["adaptation"]
+    for key in ("payload_identified_kg", "payload_sigma_kg", "identify_s", "replan_s",
+                "total_s", "fell_back", "t_e_nominal", "t_e_adapted"):  # fmt: skip
+        assert key in a, key
+    assert abs(a["payload_identified_kg"] - 2.0) < 0.15 and not a["fell_back"]
+    assert a["t_e_adapted"] > a["t_e_nominal"]
+    # a polynomial reference has no plan to re-time: one line, before any simulation
+    poly = tmp_path / "poly.npz"
+    assert _cli("plan", "poly", "--duration", "1.0", "--out", str(poly)).returncode == 0
+    res = _cli("simulate", str(poly), "--controller", "ac", "--adaptive", "--out", str(out))
+    assert res.returncode == 2 and "planned trajectory" in res.stderr
+    assert "Traceback" not in res.stderr

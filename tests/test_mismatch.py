@@ -106,3 +106,22 @@ def test_report_files_and_robustness_numbers(pool_table: Path) -> None:
     assert not any(r in t for t in titles for r in raw), titles  # no column names
     rho = [p for p in layout if p["title"].startswith("rank correlation")]
     assert rho and all(p["legend"][0].startswith("chance level, |rho| < ") for p in rho)
+
+
+def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="settle"):
+        StudyConfig(samples=2, adaptive=True, settle=0.1)
+    config = StudyConfig(samples=2, seed=3, cases=("pctom_elastic",), grid=50, adaptive=True,
+                         settle=0.5)  # fmt: skip
+    folder = tmp_path / "adaptive"
+    rows = read_rows(run_study(config, folder, workers=1))
+    for r in rows:
+        assert abs(float(r["payload_identified_kg"]) - float(r["payload"])) < 0.6
+        assert r["fell_back"] in ("0", "1") and float(r["stretch"]) > 0
+    if not (pool_table.parent / "summary.json").exists():
+        report(CONFIG, pool_table.parent, study_trajectories(CONFIG), replay_worst=False)
+    summary = report(config, folder, study_trajectories(config), replay_worst=False,
+                     compare=[pool_table.parent])  # fmt: skip
+    side = summary["comparison"]
+    assert set(side) == {"payload unknown, adaptive", "payload unknown"}
+    assert "side by side" in (folder / "summary.md").read_text()

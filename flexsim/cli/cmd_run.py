@@ -12,7 +12,8 @@ from flexsim.reduced import build_reduced_model
 
 __all__ = ["modes", "simulate"]
 
-SIMULATE_UNITS = {"realtime_factor": "1 (simulated / wall time)", "payload": "kg"}
+SIMULATE_UNITS = {"realtime_factor": "1 (simulated / wall time)", "payload": "kg",
+                  "adaptation": "kg, m, s (per key's suffix)"}  # fmt: skip
 
 
 def simulate(args: argparse.Namespace, report: Reporter) -> int:
@@ -51,11 +52,21 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         plant: MjcfPlant | ReducedPlant = MjcfPlant(robot)
     else:
         plant = ReducedPlant(model)
+    settle = args.settle
+    if settle is None:
+        from flexsim.adaptive import ADAPTIVE_SETTLE
+
+        settle = ADAPTIVE_SETTLE if args.adaptive else 0.3
     opts = SimOptions(
-        settle=args.settle, hold=args.hold, sensor_delay=args.delay,
+        settle=settle, hold=args.hold, sensor_delay=args.delay,
         noise=SensorNoise(acc=args.noise_acc, seed=args.seed),
     )  # fmt: skip
-    run = run_simulation(plant, law, traj, opts, progress=report)
+    adapter = None
+    if args.adaptive:
+        from flexsim.adaptive import PayloadAdapter
+
+        adapter = PayloadAdapter(law, traj)  # refuses a trajectory it cannot re-time
+    run = run_simulation(plant, law, traj, opts, progress=report, adapter=adapter)
     out = run.save(args.out)
     rrd = None
     if args.rrd or args.spawn or args.connect:
@@ -74,6 +85,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         "max_abs_u_motor_Nm": abs(run["u_motor"]).max(axis=0),
         "max_abs_Q_A_Nm": abs(run["Q_A_true"]).max(axis=0),
         "realtime_factor": run.meta["realtime_factor"],
+        "adaptation": run.meta.get("adaptation"),
         "out": str(out),
         "rrd": str(rrd) if rrd else None,
     }
@@ -86,6 +98,16 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
           + (f"{resid:.4f} m/s^2" if resid is not None
              else f"- (hold shorter than {RESIDUAL_WINDOW} s)")
           + f"; {summary['realtime_factor']:.1f}x real time")  # fmt: skip
+    a = summary["adaptation"]
+    if a is not None:
+        if a["fell_back"]:
+            print(f"adaptive: fell back to the nominal plan ({a.get('reason', '')})")
+        else:
+            print(
+                f"adaptive: payload {a['payload_identified_kg']:.3f} +- "
+                f"{a['payload_sigma_kg']:.3f} kg, plan re-timed {a['t_e_nominal']:.4f} -> "
+                f"{a['t_e_adapted']:.4f} s, identify + replan + re-arm {a['total_s']:.3f} s"
+            )
     print(f"wrote {out}" + (f" and {rrd}" if rrd else ""))
     return 0
 

@@ -32,6 +32,7 @@ def pareto(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def mismatch(args: argparse.Namespace, report: Reporter) -> int:
+    from flexsim.adaptive import ADAPTIVE_SETTLE
     from flexsim.experiments.mismatch import StudyConfig, run_study, study_trajectories
     from flexsim.experiments.mismatch_report import report as write_report
     from flexsim.planners.cases import CASES
@@ -47,11 +48,15 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         samples=args.samples, seed=args.seed, spec=load_spec(args.spec), cases=cases,
         grid=50 if args.quick else 200,
         params_path=str(args.params) if args.params is not None else None,
+        adaptive=args.adaptive, settle=ADAPTIVE_SETTLE if args.adaptive else 0.1,
     )  # fmt: skip
-    folder = args.out / "mismatch"
+    for other in args.compare:
+        if not (other / "summary.json").is_file():
+            raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")
+    folder = args.out / ("mismatch_adaptive" if args.adaptive else "mismatch")
     run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
               progress=report)  # fmt: skip
-    write_report(config, folder, study_trajectories(config))
+    write_report(config, folder, study_trajectories(config), compare=args.compare)
     report(f"wrote {folder / 'summary.md'}")
     print((folder / "summary.md").read_text())
     return 0

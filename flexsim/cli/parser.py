@@ -389,7 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="[robot] accelerometer noise std [m/s^2] (default 0)",
     )
     sim.add_argument("--seed", type=int, default=0, help="noise seed")
-    sim.add_argument("--settle", type=float, default=0.3, help="settle phase before [s]")
+    sim.add_argument(
+        "--settle",
+        type=float,
+        default=None,
+        help="settle phase before the motion [s] (default 0.3; 0.5 with --adaptive)",
+    )
     sim.add_argument("--hold", type=float, default=1.0, help="hold phase after [s]")
     sim.add_argument(
         "--timestep",
@@ -409,7 +414,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="KG",
         help="[robot] payload at the simulated robot's TCP [kg]; the controller "
-        "keeps the parameter file's (use --params for both)",
+        "keeps the parameter file's (use --params for both) unless --adaptive",
+    )
+    sim.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="weigh the payload in the settle phase (its first 0.1 s), re-time the file's plan "
+        "and re-arm the controller for it within 0.18 s, blend in over 0.1 s; the run's meta "
+        "holds the 'adaptation' record (needs a planned trajectory and --settle >= 0.39)",
     )
     _json(sim)
 
@@ -483,10 +495,24 @@ def build_parser() -> argparse.ArgumentParser:
     mm.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
     mm.add_argument("--quick", action="store_true", help="plans on N = 50 (default 200)")
     mm.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="every run weighs its payload in a 0.5 s settle phase and re-times its plan "
+        "(the study goes to OUT/mismatch_adaptive)",
+    )
+    mm.add_argument(
+        "--compare",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="another study's folder to put side by side in the report (repeatable)",
+    )
+    mm.add_argument(
         "--out",
         type=Path,
         default=Path("results"),
-        help="output root; the study goes to OUT/mismatch",
+        help="output root; the study goes to OUT/mismatch (OUT/mismatch_adaptive with --adaptive)",
     )
 
     exp = _cmd(

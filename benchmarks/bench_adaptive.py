@@ -1,0 +1,115 @@
+"""Benchmark: the adaptive run's identification error and its wall times inside the run.
+
+For each of the paper's four cases (N = 200, from the plan cache) and each payload of
+``--payloads`` on the MJCF robot with accelerometer noise (``--noise-acc``, default
+0.05 m/s^2), one adaptive run (:mod:`flexsim.adaptive`, 0.5 s settle phase, no hold): the
+identified payload and its error, the wall times the run records (identify, replan = re-time,
+re-arm, the reference rows, total), and how many libraries were compiled during the run (none
+may be: every payload runs on the nominal model's compiled code, looked up in the cache).
+With ``--optimal`` also the time-optimal re-plan for the identified payload, warm-started from
+the nominal plan (what the settle phase cannot hold). Prints JSON: per run, and medians and
+maxima over the runs.
+Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from datetime import date
+from typing import Any
+
+import flexsim.codegen as codegen
+from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
+from flexsim.controllers.laws import make_controller
+from flexsim.mjcf import MjcfOptions, build_robot
+from flexsim.params import load_params
+from flexsim.planners.cases import CASES, cached_plan, plan_case
+from flexsim.planners.problem import PlannerOptions
+from flexsim.reduced import build_reduced_model
+from flexsim.sim import MjcfPlant, SensorNoise, SimOptions, simulate
+
+TIMES = ("identify_s", "replan_s", "rearm_s", "references_s", "total_s")
+
+
+def main(payloads: list[float], noise_acc: float, optimal: bool) -> dict[str, Any]:
+    params = load_params()
+    model = build_reduced_model(params)
+    compiled: list[int] = []
+    real = codegen.compile_seconds  # called only on the way to a compile (not on a cache hit)
+
+    def counting(n_bytes: int, opt: str) -> float:
+        compiled.append(n_bytes)
+        return real(n_bytes, opt)
+
+    codegen.compile_seconds = counting  # type: ignore[assignment]
+    runs = []
+    opts = SimOptions(settle=ADAPTIVE_SETTLE, hold=0.0, noise=SensorNoise(acc=noise_acc),
+                      record_qpos=False)  # fmt: skip
+    for case in CASES:
+        traj, _ = cached_plan(model, case, PlannerOptions(N=200))
+        law = make_controller("ac", model)
+        for m in payloads:
+            robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=m))
+            before = len(compiled)
+            run = simulate(MjcfPlant(robot, record_qpos=False), law, traj, opts,
+                           adapter=PayloadAdapter(law, traj))  # fmt: skip
+            a = run.meta["adaptation"]
+            row: dict[str, Any] = {
+                "case": case,
+                "payload_kg": m,
+                "identified_kg": a.get("payload_identified_kg"),
+                "sigma_kg": a.get("payload_sigma_kg"),
+                "error_kg": None
+                if a.get("payload_identified_kg") is None
+                else a["payload_identified_kg"] - m,
+                "fell_back": a["fell_back"],
+                "t_e_nominal": a["t_e_nominal"],
+                "t_e_adapted": a["t_e_adapted"],
+                "compiles_during_run": len(compiled) - before,
+                **{k: a.get(k) for k in TIMES},
+            }
+            if optimal and a.get("payload_identified_kg") is not None:
+                _, nominal = cached_plan(model, case, PlannerOptions(N=200), use_cache=False)
+                t0 = time.perf_counter()
+                res = plan_case(model.with_payload(a["payload_identified_kg"]), case,
+                                PlannerOptions(N=200), warm_start=nominal)  # fmt: skip
+                row.update(optimal_replan_s=time.perf_counter() - t0, optimal_t_e=res.t_e,
+                           optimal_iterations=res.iterations)  # fmt: skip
+            runs.append(row)
+    codegen.compile_seconds = real  # type: ignore[assignment]
+    errors = [abs(r["error_kg"]) for r in runs if r["error_kg"] is not None]
+    summary = {
+        "max_abs_error_kg": max(errors),
+        "max_abs_error_kg_payload_free": max(
+            abs(r["error_kg"]) for r in runs if r["payload_kg"] == 0 and r["error_kg"] is not None
+        ),
+        "fell_back": sum(r["fell_back"] for r in runs),
+        "compiles_during_runs": sum(r["compiles_during_run"] for r in runs),
+        **{f"median_{k}": statistics.median(r[k] for r in runs if r[k] is not None) for k in TIMES},
+        **{f"max_{k}": max(r[k] for r in runs if r[k] is not None) for k in TIMES},
+    }
+    if optimal:
+        opt = [r["optimal_replan_s"] for r in runs if "optimal_replan_s" in r]
+        summary.update(
+            median_optimal_replan_s=statistics.median(opt), max_optimal_replan_s=max(opt)
+        )
+    return {
+        "date": date.today().isoformat(),
+        "machine": f"{platform.node()} ({platform.machine()}, {platform.python_version()})",
+        "noise_acc_m_s2": noise_acc,
+        "summary": summary,
+        "runs": runs,
+    }
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--payloads", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    ap.add_argument("--noise-acc", type=float, default=0.05)
+    ap.add_argument("--optimal", action="store_true", help="also the warm-started re-plan")
+    a = ap.parse_args()
+    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal), indent=1))
