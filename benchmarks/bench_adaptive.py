@@ -2,7 +2,7 @@
 
 For each of the paper's four cases (N = 200, from the plan cache) and each payload of
 ``--payloads`` on the MJCF robot with accelerometer noise (``--noise-acc``, default
-0.05 m/s^2), one adaptive run (:mod:`flexsim.adaptive`, 0.5 s settle phase, no hold): the
+0.05 m/s^2), one adaptive run (:mod:`flexsim.adaptive`, 0.6 s settle phase, no hold): the
 identified payload and its error, the wall times the run records (identify, replan = re-time,
 re-arm, the reference rows, total), and how many libraries were compiled during the run (none
 may be: every payload runs on the nominal model's compiled code, looked up in the cache).

@@ -6,7 +6,8 @@ into the settle phase, it
 
 1. identifies the payload (mass, and its offset along the tip axis where identifiable) from
    the motor angles, speeds and commands the controller has (:mod:`flexsim.controllers.payload`);
-2. re-times the nominal plan for the identified model so every bound it was planned with holds
+2. re-times the nominal plan for the identified model so every bound it was planned with holds,
+   the elastic ones with a margin that grows with the payload change
    (:mod:`flexsim.planners.rescale`; a warm-started re-solve takes seconds, see
    docs/adaptive.md);
 3. re-arms the controller: the identified model's feed-forward (eqs. 15-16), its lumped masses
@@ -39,23 +40,30 @@ from flexsim.trajectory import Trajectory
 __all__ = ["ADAPTIVE_SETTLE", "AdaptOptions", "PayloadAdapter"]
 
 #: the settle phase of an adaptive run [s]: the default options' window, budget and blend, and
-#: 0.12 s for the arm to come to rest on the new references before the motion
-ADAPTIVE_SETTLE = 0.5
+#: 0.1 s for the arm to come to rest on the new references before the motion
+ADAPTIVE_SETTLE = 0.6
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class AdaptOptions:
-    """Times in s. With the adaptive runs' 0.5 s settle phase (:data:`ADAPTIVE_SETTLE`):
-    identify on [-0.5, -0.4) s, compute for up to 0.18 s, blend in over [-0.22, -0.12) s,
-    0.12 s for the arm to settle before the motion starts at 0."""
+    """Times in s. With the adaptive runs' 0.6 s settle phase (:data:`ADAPTIVE_SETTLE`):
+    identify on [-0.6, -0.5) s, compute for up to 0.25 s, blend in over [-0.25, -0.1) s,
+    0.1 s for the arm to settle before the motion starts at 0."""
 
     window: float = 0.1  # of the settle phase the identification uses, from its start
-    budget: float = 0.18  # wall time the adaptation may take
-    blend: float = 0.1  # from the nominal references and parameters to the new ones
+    budget: float = 0.25  # wall time the adaptation may take
+    blend: float = 0.15  # from the nominal references and parameters to the new ones
     max_stretch: float = 4.0  # the longest re-timed plan, x the nominal duration
     identify_offset: bool = True  # try the centre-of-mass offset too (else the file's)
+    #: the elastic bounds are tightened for the re-timed plan by this fraction per kg of payload
+    #: change, up to ``elastic_margin_max``: the identified model is an effective one, and
+    #: without a margin the true |Q_A| of re-timed plans overshoots their bound by about 1 % per
+    #: kg on the mismatch study's robots (docs/adaptive.md); dropped where the payload leaves no
+    #: room for it
+    elastic_margin_per_kg: float = 0.03
+    elastic_margin_max: float = 0.1
 
     def __post_init__(self) -> None:
         for k in ("window", "budget", "blend"):
@@ -64,6 +72,11 @@ class AdaptOptions:
                 raise ValueError(f"adaptation {k} must be a finite time > 0 s, got {v}")
         if not (math.isfinite(self.max_stretch) and self.max_stretch >= 1):
             raise ValueError(f"max_stretch must be >= 1, got {self.max_stretch}")
+        if not (self.elastic_margin_per_kg >= 0 and 0 <= self.elastic_margin_max < 0.5):
+            raise ValueError(
+                f"elastic margins must be >= 0 and < 0.5, got "
+                f"{self.elastic_margin_per_kg} /kg, {self.elastic_margin_max}"
+            )
 
     @property
     def settle_needed(self) -> float:
@@ -80,8 +93,9 @@ class PayloadAdapter:
         self.law = law
         self.trajectory = trajectory
         self.options = options or AdaptOptions()
-        # what the call evaluates is built here, so the call in the settle phase only evaluates
-        # (the static torques, the path's chain rule, the identification's regressors)
+        # what the call evaluates is built here (the static torques' library, the path's chain
+        # rule), so the call in the settle phase builds no more than the identification's
+        # small regressors
         check_retimable(trajectory)
         law.model.static_torque(trajectory.q_A[:1])
         if trajectory.chain is not None:
@@ -124,11 +138,27 @@ class PayloadAdapter:
                                 f"is beyond the robot's rated {rated:g} kg")  # fmt: skip
             return Adaptation(None, None, record)
         model = nominal.with_payload(min(est.mass, rated), est.com_offset)
-        try:
-            plan = retime(model, self.trajectory, max_stretch=self.options.max_stretch)
-        except (InfeasibleProblemError, ValueError) as e:
-            record.update(replan_s=time.perf_counter() - t1, reason=str(e))
+        plan = None
+        # the margin is kept where the payload leaves room for it, else dropped (a heavy payload
+        # whose static torque is near the elastic bound)
+        o = self.options
+        change = abs(min(est.mass, rated) - float(nominal.params.payload_mass))
+        wanted = min(o.elastic_margin_max, o.elastic_margin_per_kg * change)
+        for margin in dict.fromkeys((wanted, 0.0)):
+            try:
+                plan = retime(model, self.trajectory, max_stretch=o.max_stretch,
+                              elastic_margin=margin)  # fmt: skip
+                record["elastic_margin"] = margin
+                break
+            except InfeasibleProblemError as e:
+                record["reason"] = str(e)
+            except ValueError as e:
+                record["reason"] = str(e)
+                break
+        if plan is None:
+            record["replan_s"] = time.perf_counter() - t1
             return Adaptation(None, None, record)
+        record.pop("reason", None)
         t2 = time.perf_counter()
         record.update(replan_s=t2 - t1, stretch=plan.stretch, bounds_lifted=plan.lifted,
                       worst_bound_pct=plan.worst_pct)  # fmt: skip

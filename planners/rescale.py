@@ -47,6 +47,8 @@ class Retimed:
     bounds: tuple[str, ...]
     #: bounds raised to the static need of the payload (name -> per-axis value)
     lifted: dict[str, list[float]]
+    #: the bounds it was re-timed against (margin and lifts applied)
+    limits: dict[str, FloatArray]
 
 
 def _scales(lam: float) -> FloatArray:
@@ -102,11 +104,18 @@ def check_retimable(trajectory: Trajectory) -> None:
                          "to the mode's period, which re-timing would stretch")  # fmt: skip
 
 
-def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 4.0) -> Retimed:
+def retime(
+    model: ReducedModel,
+    trajectory: Trajectory,
+    *,
+    max_stretch: float = 4.0,
+    elastic_margin: float = 0.0,
+) -> Retimed:
     """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
     with (its ``meta``: ``limits``, ``elastic_limits``) on ``model`` (the identified one):
     the smallest lambda in [1 / max_stretch, max_stretch] whose worst excess is no more than
-    the plan's own on its model (module doc).
+    the plan's own on its model (module doc). ``elastic_margin``: the elastic bounds (Q_A,
+    dQ_A) tightened by this fraction, for a model known less well than the nominal one.
 
     Raises:
         ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
@@ -116,9 +125,20 @@ def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 
     meta = trajectory.meta
     if not (math.isfinite(max_stretch) and max_stretch >= 1):
         raise ValueError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
+    if not 0.0 <= elastic_margin < 0.5:
+        raise ValueError(f"elastic_margin must be in [0, 0.5), got {elastic_margin}")
     limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
     names = tuple(n for n in BOUND_NAMES if n in limits and np.all(np.isfinite(limits[n]))
                   and (meta["elastic_limits"] or n not in ELASTIC))  # fmt: skip
+    # no worse than the plan on its own model (its samples hold that model's flat outputs)
+    own = {"Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
+           "dq_M": trajectory.dq_M, "d3q_A": trajectory.d3q_A, "Q_A": trajectory.Q_A,
+           "dQ_A": trajectory.dQ_A}  # fmt: skip
+    allowed = 1e-3 + max(0.0, *(100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
+                                for n in names if n in own))  # fmt: skip
+    for n in ELASTIC:
+        if n in names:
+            limits[n] = limits[n] * (1.0 - elastic_margin)
     # at rest only gravity acts: a static Q_M beyond the drive cannot be moved at all; a static
     # Q_A beyond the elastic bound is met by no plan on this path, so that bound is lifted to
     # the static need (the dynamic part stays bounded) and the result says so
@@ -134,12 +154,6 @@ def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 
     if "Q_A" in names and np.any(Q_static.max(axis=0) > limits["Q_A"]):
         limits["Q_A"] = np.maximum(limits["Q_A"], Q_static.max(axis=0) * (1 + 1e-3))
         lifted["Q_A"] = limits["Q_A"].tolist()
-    # no worse than the plan on its own model (its samples hold that model's flat outputs)
-    own = {"Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
-           "dq_M": trajectory.dq_M, "d3q_A": trajectory.d3q_A, "Q_A": trajectory.Q_A,
-           "dQ_A": trajectory.dQ_A}  # fmt: skip
-    allowed = 1e-3 + max(0.0, *(100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
-                                for n in names if n in own))  # fmt: skip
     z = trajectory.z
 
     def worst(lam: float, stride: int = SEARCH_STRIDE) -> dict[str, float]:
@@ -166,4 +180,4 @@ def retime(model: ReducedModel, trajectory: Trajectory, *, max_stretch: float = 
     lam = hi
     traj = retimed_trajectory(model, trajectory, lam)
     final = dense_check(model, traj.z, names, limits)
-    return Retimed(traj, lam, max(final.values()), names, lifted)
+    return Retimed(traj, lam, max(final.values()), names, lifted, limits)

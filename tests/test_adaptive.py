@@ -126,6 +126,11 @@ def test_retime_meets_the_plans_bounds_for_a_heavier_payload(
     )
     assert heavy.trajectory.duration == pytest.approx(plan.duration * heavy.stretch, rel=1e-9)
     heavy.trajectory.check_chain(model.kinematics)  # the re-timed chain gives its samples
+    tight = retime(model.with_payload(3.0), plan, elastic_margin=0.05)
+    limit = np.asarray(plan.meta["limits"]["Q_A"])
+    own = max(0.0, *plan.meta["violations_pct"].values()) / 100  # the plan's worst own excess
+    assert tight.stretch > heavy.stretch
+    assert np.all(np.abs(tight.trajectory.Q_A).max(axis=0) <= 0.95 * limit * (1 + own + 2e-5))
     weak = {**plan.meta["limits"], "Q_M_motor": [0.5, 0.5, 0.5]}  # drives that cannot hold it
     with pytest.raises(InfeasibleProblemError, match="beyond the drives"):
         retime(
@@ -139,7 +144,7 @@ def test_a_late_adaptation_falls_back_to_the_nominal_run(
     model: ReducedModel, plan: Trajectory
 ) -> None:
     law = make_controller("ac", model)
-    opts = SimOptions(settle=0.5, hold=0.2)
+    opts = SimOptions(settle=0.6, hold=0.2)
     nominal = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts)
     late = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
                     adapter=PayloadAdapter(law, plan, AdaptOptions(budget=1e-6)))  # fmt: skip
@@ -153,7 +158,7 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
     params: RobotParams, model: ReducedModel, plan: Trajectory
 ) -> None:
     law = make_controller("ac", model)
-    opts = SimOptions(settle=0.5, hold=1.0, noise=SensorNoise(acc=0.05), record_qpos=False)
+    opts = SimOptions(settle=0.6, hold=1.0, noise=SensorNoise(acc=0.05), record_qpos=False)
     robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=3.0))
     nominal = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts)
     adaptive = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts,
@@ -164,10 +169,19 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
     assert rec["t_e_adapted"] > rec["t_e_nominal"] == plan.duration
     assert adaptive.duration == rec["t_e_adapted"]
     assert residual_vibration(nominal) >= 3.0 * residual_vibration(adaptive)
+    assert rec["elastic_margin"] == pytest.approx(0.03 * rec["payload_identified_kg"])
+
+
+def test_the_nominal_payload_keeps_the_plan(model: ReducedModel, plan: Trajectory) -> None:
+    law = make_controller("ac", model)
+    run = simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.6, hold=0.0),
+                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    rec = run.meta["adaptation"]
+    assert rec["elastic_margin"] < 1e-3 and abs(rec["t_e_adapted"] / plan.duration - 1) < 1e-3
 
 
 def test_adaptation_needs_room_in_the_settle_phase(model: ReducedModel, plan: Trajectory) -> None:
     law = make_controller("ac", model)
     with pytest.raises(ValueError, match="settle phase longer"):
-        simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.3, hold=0.0),
+        simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.5, hold=0.0),
                  adapter=PayloadAdapter(law, plan))  # fmt: skip

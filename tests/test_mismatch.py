@@ -112,7 +112,7 @@ def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path
     with pytest.raises(ValueError, match="settle"):
         StudyConfig(samples=2, adaptive=True, settle=0.1)
     config = StudyConfig(samples=2, seed=3, cases=("pctom_elastic",), grid=50, adaptive=True,
-                         settle=0.5)  # fmt: skip
+                         settle=0.6)  # fmt: skip
     folder = tmp_path / "adaptive"
     rows = read_rows(run_study(config, folder, workers=1))
     for r in rows:

@@ -393,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--settle",
         type=float,
         default=None,
-        help="settle phase before the motion [s] (default 0.3; 0.5 with --adaptive)",
+        help="settle phase before the motion [s] (default 0.3; 0.6 with --adaptive)",
     )
     sim.add_argument("--hold", type=float, default=1.0, help="hold phase after [s]")
     sim.add_argument(
@@ -420,8 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--adaptive",
         action="store_true",
         help="weigh the payload in the settle phase (its first 0.1 s), re-time the file's plan "
-        "and re-arm the controller for it within 0.18 s, blend in over 0.1 s; the run's meta "
-        "holds the 'adaptation' record (needs a planned trajectory and --settle >= 0.39)",
+        "and re-arm the controller for it within 0.25 s, blend in over 0.15 s; the run's meta "
+        "holds the 'adaptation' record (needs a planned trajectory and --settle >= 0.51)",
     )
     _json(sim)
 
@@ -497,7 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
     mm.add_argument(
         "--adaptive",
         action="store_true",
-        help="every run weighs its payload in a 0.5 s settle phase and re-times its plan "
+        help="every run weighs its payload in a 0.6 s settle phase and re-times its plan "
         "(the study goes to OUT/mismatch_adaptive)",
     )
     mm.add_argument(
