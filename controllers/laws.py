@@ -188,7 +188,7 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
         if law.torque_reference == "eq18":
             Q_ref, dQ_ref = flat["Q_A"], flat["dQ_A"]
         else:
-            imu = law.model.imu(z[0], z[1], z[2])
+            imu = law.model.imu(*z)
             Q_ref = law.estimate(flat["q_M"], imu["a1"], imu["a2"])
             dQ_ref = law.dQ_filter.apply(Q_ref)
         return np.hstack([flat["q_M"], flat["dq_M"], Q_ref, dQ_ref, law.feedforward(z, flat)])

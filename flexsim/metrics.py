@@ -7,6 +7,15 @@
 * ``rms_tcp_acc_error``: RMS of its Euclidean norm during the motion (0 <= t <= t_e) [m/s^2].
 * ``residual_vibration``: the peak of its Euclidean norm in the first
   :data:`RESIDUAL_WINDOW` seconds of the hold after the motion [m/s^2].
+* ``residual_low`` / ``residual_high``: the same peak of the error's slow and fast parts, split
+  at :data:`RESIDUAL_BAND_EDGE` (4 Hz) by a zero-phase 4th-order Butterworth low-pass over the
+  motion and the hold (the slow part the low-pass output, the fast part the rest). 4 Hz lies
+  between the well-damped first closed-loop pair of the arm (1.4-2.2 Hz with AC) and its
+  lightly damped second out-of-plane mode (6.6-14 Hz), so ``residual_low`` is a tracking
+  error carried into the hold and ``residual_high`` a ringing mode.
+* ``residual_axis_share``: the error's energy in the residual window per TCP sensor axis
+  (x, y, z; sums to 1); y is perpendicular to the arm plane.
+* ``stop_error``: |a2 - a2_des| at the end of the motion, t = t_e [m/s^2].
 * ``max_abs_Q_A`` / ``max_abs_dQ_A``: the largest true gear spring torque (the real robot's Q_A)
   and its rate, per axis, from the start of the motion to the end of the run [N m, N m/s].
 * ``max_sigma_b_ratio``: the largest bending stress of eq. (34) over sigma_max of eq. (35), from
@@ -28,21 +37,27 @@ from flexsim.params import RobotParams
 from flexsim.runlog import RunLog
 
 __all__ = [
+    "RESIDUAL_BAND_EDGE",
     "RESIDUAL_WINDOW",
     "case_metrics",
     "dQ_A_true",
     "max_abs",
+    "residual_axis_share",
+    "residual_bands",
     "residual_vibration",
     "residual_vibration_per_axis",
     "rms_tcp_acc_error",
     "sigma_b_combined",
     "sigma_b_est",
+    "stop_error",
     "tcp_acc_error",
 ]
 
 FloatArray = NDArray[np.float64]
 #: length of the hold window in which the residual vibration is measured [s]
 RESIDUAL_WINDOW = 0.5
+#: where ``residual_low`` ends and ``residual_high`` begins [Hz] (module doc)
+RESIDUAL_BAND_EDGE = 4.0
 
 
 def tcp_acc_error(run: RunLog) -> FloatArray:
@@ -82,6 +97,37 @@ def residual_vibration_per_axis(run: RunLog, window: float = RESIDUAL_WINDOW) ->
     return [float(v) for v in peak]
 
 
+def residual_bands(
+    run: RunLog, window: float = RESIDUAL_WINDOW, edge_hz: float = RESIDUAL_BAND_EDGE
+) -> tuple[float, float]:
+    """(slow, fast): peak |e| of the error below and above ``edge_hz`` in the residual window
+    [m/s^2]; the split is a zero-phase 4th-order Butterworth low-pass over the motion and the
+    hold, so neither part lags the other."""
+    from scipy.signal import butter, sosfiltfilt  # scipy.signal takes 1.5 s to import
+
+    mask = _hold_window(run, window)
+    after = ~run.phase("settle")
+    e = tcp_acc_error(run)[after]
+    dt = float(np.median(np.diff(run.t)))
+    sos = butter(4, edge_hz, fs=1.0 / dt, output="sos")
+    low = sosfiltfilt(sos, e, axis=0)
+    w = mask[after]
+    return float(np.max(_norm(low[w]))), float(np.max(_norm((e - low)[w])))
+
+
+def residual_axis_share(run: RunLog, window: float = RESIDUAL_WINDOW) -> list[float]:
+    """Share of the error's energy in the residual window per sensor axis (x, y, z)."""
+    e2 = np.sum(tcp_acc_error(run)[_hold_window(run, window)] ** 2, axis=0)
+    total = float(np.sum(e2))
+    return [float(v / total) if total > 0 else 0.0 for v in e2]
+
+
+def stop_error(run: RunLog) -> float:
+    """|a2 - a2_des| at the last cycle of the motion, t = t_e [m/s^2]."""
+    k = int(np.flatnonzero(run.phase("motion"))[-1])
+    return float(_norm(tcp_acc_error(run)[k : k + 1])[0])
+
+
 def dQ_A_true(run: RunLog) -> FloatArray:
     """(n, 3) rate of the true gear spring torque, central differences at the cycle [N m/s]."""
     return np.asarray(np.gradient(run["Q_A_true"], run.t, axis=0))
@@ -113,10 +159,15 @@ def case_metrics(run: RunLog, params: RobotParams) -> dict[str, Any]:
     smax = params.tube.sigma_max
     comb = sigma_b_combined(run, params)
     combined = float(np.max(max_abs(comb, run)) / smax) if comb.shape[1] else float("nan")
+    low, high = residual_bands(run)
     return {
         "rms_tcp_acc_error": rms_tcp_acc_error(run),
         "residual_vibration": residual_vibration(run),
         "residual_vibration_per_axis": residual_vibration_per_axis(run),
+        "residual_low": low,
+        "residual_high": high,
+        "residual_axis_share": residual_axis_share(run),
+        "stop_error": stop_error(run),
         "max_abs_Q_A": max_abs(run["Q_A_true"], run).tolist(),
         "max_abs_dQ_A": max_abs(dQ_A_true(run), run).tolist(),
         "max_abs_Q_A_est": max_abs(run["Q_A_est"], run).tolist(),

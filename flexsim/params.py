@@ -115,6 +115,7 @@ SCHEMA: dict[str, _Spec] = {
     "path.elbow_up": _Spec("1", (), "bool"),
     "reduced.stiffness": _Spec("N*m/rad", (3,), "pos"),
     "reduced.stiffness_coupling": _Spec("N*m/rad", (3,), "any"),
+    "reduced.beam_compliance": _Spec("1", (), "bool"),
 }
 #: keys that ``models/reduced.toml`` (written by ``flexsim identify``) replaces
 REDUCED_KEYS = ("reduced.stiffness", "reduced.stiffness_coupling")
@@ -280,6 +281,9 @@ class RobotParams:
     path: PathSpec
     stiffness: FloatArray  # reduced-model K of eq. (14), (3, 3) symmetric positive definite
     stiffness_source: str
+    #: the reduced model carries the beams' quasi-static out-of-plane deflection
+    #: (:mod:`flexsim.lateral`) instead of lumping it into K11
+    beam_compliance: bool
     values: Mapping[str, Any] = field(repr=False)  # flat key -> value table it was built from
 
     @property
@@ -301,9 +305,9 @@ class RobotParams:
         return hashlib.sha256(canon.encode()).hexdigest()
 
     def robot_digest(self) -> str:
-        """SHA-256 of the robot's values without the reduced-model K (what the MJCF robot and
-        the identification of K depend on)."""
-        vals = {k: v for k, v in self.values.items() if k not in REDUCED_KEYS}
+        """SHA-256 of the robot's values without the reduced model's (K and how it models the
+        beams: what the MJCF robot and the identification of K depend on)."""
+        vals = {k: v for k, v in self.values.items() if not k.startswith("reduced.")}
         canon = json.dumps(jsonable(vals), sort_keys=True)
         return hashlib.sha256(canon.encode()).hexdigest()
 
@@ -447,6 +451,7 @@ def _build(values: Mapping[str, Any], name: str, stiffness_source: str) -> Robot
         ),
         stiffness=_stiffness_matrix(v["reduced.stiffness"], v["reduced.stiffness_coupling"]),
         stiffness_source=stiffness_source,
+        beam_compliance=bool(v["reduced.beam_compliance"]),
         values={k: jsonable(values[k]) for k in SCHEMA},
     )
 

@@ -18,9 +18,18 @@ from flexsim.kinematics import Kinematics, UnreachableError
 from flexsim.params import RobotParams
 from flexsim.symbolic import time_derivatives
 
-__all__ = ["Path", "UnreachableError"]
+__all__ = ["LINE_FAMILY", "Path", "UnreachableError"]
 
 FloatArray = NDArray[np.float64]
+
+
+def _line_family() -> ca.Function:
+    s, p = ca.SX.sym("sigma"), ca.SX.sym("p", 6)
+    return ca.Function("line", [s, p], [p[0:3] + (p[3:6] - p[0:3]) * s], ["sigma", "p"], ["r"])
+
+
+#: the straight lines of eq. (32) as one family: (sigma, p = (start, end)) -> r(sigma) [m]
+LINE_FAMILY = _line_family()
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,12 @@ class Path:
     r: ca.Function  # sigma (1x1) -> point (3x1), world frame [m]
     kinematics: Kinematics
     name: str = "path"
+    #: the path as a member of a family, r(sigma) = r_family(sigma, values): the family's
+    #: function (sigma, p) -> point and this path's numeric p. Code built on the family (the
+    #: planners' compiled rows) serves every member: a new line compiles nothing. None: only
+    #: ``r`` (the compiled rows are then specific to this path).
+    family: ca.Function | None = None
+    family_values: FloatArray | None = None
 
     @classmethod
     def line(cls, start: ArrayLike, end: ArrayLike, kinematics: Kinematics) -> Path:
@@ -44,7 +59,11 @@ class Path:
             raise ValueError(f"line end points are equal: {a.tolist()}; a path needs length > 0")
         s = ca.SX.sym("sigma")
         path = cls(
-            ca.Function("r", [s], [ca.DM(a) + (ca.DM(b) - ca.DM(a)) * s]), kinematics, "line"
+            ca.Function("r", [s], [ca.DM(a) + (ca.DM(b) - ca.DM(a)) * s]),
+            kinematics,
+            "line",
+            family=LINE_FAMILY,
+            family_values=np.concatenate([a, b]),
         )
         path.check_reachable()
         return path
@@ -85,6 +104,17 @@ class Path:
         s = [ca.SX.sym(f"s{k}") for k in range(5)]
         q = self.kinematics.ik_expr(self.r(s[0]))
         return ca.Function("path_joint_chain", s, ca.cse(time_derivatives(q, s, 4)))
+
+    @cached_property
+    def joint_chain_family(self) -> ca.Function:
+        """(sigma, ..., d4sigma, p) -> (q_A, ..., d4q_A): :attr:`joint_chain` for every member
+        p of the path's family (eq. 24 through the IK); ValueError for a path without one."""
+        if self.family is None:
+            raise ValueError(f"path '{self.name}' belongs to no family of paths")
+        s = [ca.SX.sym(f"s{k}") for k in range(5)]
+        p = ca.SX.sym("p", self.family.size1_in(1))
+        q = self.kinematics.ik_expr(self.family(s[0], p))
+        return ca.Function("path_joint_chain_family", [*s, p], ca.cse(time_derivatives(q, s, 4)))
 
     @cached_property
     def tcp_chain(self) -> ca.Function:

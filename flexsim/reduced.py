@@ -140,6 +140,38 @@ class ReducedModel:
     def kinematics(self) -> Kinematics:
         return Kinematics.from_params(self.params)
 
+    @property
+    def beam_compliance(self) -> bool:
+        """Axis 1 carries the beams' quasi-static out-of-plane deflection (eq. 15',
+        :mod:`flexsim.lateral`) instead of lumping it into K11."""
+        return bool(self.params.beam_compliance)
+
+    @cached_property
+    def K_spring(self) -> FloatArray:
+        """The spring matrix of the model's eq. (14): K, with axis 1's entry the gear's own
+        stiffness when the beams' out-of-plane compliance is carried separately
+        (:attr:`beam_compliance`; axis 1 is decoupled from 2 and 3)."""
+        K = np.array(self.K, dtype=float)
+        if self.beam_compliance:
+            K[0, 0] = float(self.params.drives.gear_stiffness[0])
+        return K
+
+    def lateral_expr(self, z: list[Any], payload: Any = None) -> Any:
+        """The axis-1 deflection w(q_A, dq_A, ddq_A) of eq. (15') (0 without
+        :attr:`beam_compliance`), a CasADi expression."""
+        if not self.beam_compliance:
+            return ca.SX.zeros(1)
+        from flexsim.lateral import lateral_deflection
+
+        return lateral_deflection(self.params, z, payload)
+
+    def deflection_expr(self, z: list[Any], payload: Any = None) -> Any:
+        """q_M - q_A of eq. (15) for the flat output's first derivatives z = [q_A, dq_A, ddq_A]:
+        K^-1 Q_A (eq. 13 for Q_A), plus the beams' out-of-plane deflection w on axis 1."""
+        Q_A = self.link_torque_expr(z[0], z[1], z[2], payload)
+        e1 = ca.DM([1.0, 0.0, 0.0])
+        return ca.DM(np.linalg.inv(self.K_spring)) @ Q_A + e1 * self.lateral_expr(z, payload)
+
     @cached_property
     def _derived(self) -> dict[Any, Any]:
         return {}
@@ -238,10 +270,12 @@ class ReducedModel:
         theta = ca.SX.sym("theta", 2)
         z = [_sym(f"z{k}") for k in range(5)]
         Q_A_d = time_derivatives(self.link_torque_expr(z[0], z[1], z[2], theta), z, 2)
-        Kinv = ca.DM(np.linalg.inv(self.K))
-        q_M = z[0] + Kinv @ Q_A_d[0]
-        dq_M = z[1] + Kinv @ Q_A_d[1]
-        ddq_M = z[2] + Kinv @ Q_A_d[2]
+        Kinv = ca.DM(np.linalg.inv(self.K_spring))
+        w = time_derivatives(self.lateral_expr(z[:3], theta), z, 2)  # eq. (15'): 0 if off
+        e1 = ca.DM([1.0, 0.0, 0.0])
+        q_M = z[0] + Kinv @ Q_A_d[0] + e1 * w[0]
+        dq_M = z[1] + Kinv @ Q_A_d[1] + e1 * w[1]
+        ddq_M = z[2] + Kinv @ Q_A_d[2] + e1 * w[2]
         Q_M = ca.DM(self.M_M) * ddq_M + Q_A_d[0] + self.friction_expr(dq_M)
         flat_out = ca.cse(
             [q_M, dq_M, ddq_M, Q_M, Q_M / ca.DM(self.params.drives.gear_ratio), *Q_A_d]
@@ -272,19 +306,29 @@ class ReducedModel:
         x = ca.SX.sym("x", 12)  # (q_M, dq_M, q_A, dq_A)
         u = _sym("Q_M")
         xq_M, xdq_M, xq_A, xdq_A = x[0:3], x[3:6], x[6:9], x[9:12]
-        Q_A = ca.DM(self.K) @ (xq_M - xq_A)
+        Ks = ca.DM(self.K_spring)
         Mx = self.mass_matrix_expr(xq_A)
         hx = self.link_torque_expr(xq_A, xdq_A, ca.DM.zeros(3))  # G_A dq_A - Q_G,A
-        ddq_A = ca.solve(Mx, Q_A - hx)
+        # Q_A = K (q_M - q_A - e1 w) with w = W ddq_A + w0 linear in ddq_A (eq. 15'), and eq.
+        # (13) M_A ddq_A + h = Q_A: (M_A + K e1 W) ddq_A = K (q_M - q_A - e1 w0) - h
+        a = _sym("ddq")
+        w = self.lateral_expr([xq_A, xdq_A, a])
+        W = ca.jacobian(w, a)
+        w0 = ca.substitute(w, a, ca.DM.zeros(3))
+        e1 = ca.DM([1.0, 0.0, 0.0])
+        ddq_A = ca.solve(Mx + Ks @ e1 @ W, Ks @ (xq_M - xq_A - e1 * w0) - hx)
+        Q_A = Mx @ ddq_A + hx
         ddq_Mx = (u - Q_A - self.friction_expr(xdq_M)) / ca.DM(self.M_M)
         rhs = ca.Function(
             "rhs", [x, u], [ca.vertcat(xdq_M, ddq_Mx, xdq_A, ddq_A)], ["x", "Q_M"], ["dx"]
         )
+        # the spring's energy with the lumped K (without beam_compliance the model conserves it;
+        # with it, the beams' quasi-static deflection follows the motion, not a potential)
         energy = (
             0.5 * ca.dot(xdq_M, ca.DM(self.M_M) * xdq_M)
             + 0.5 * ca.dot(xdq_A, Mx @ xdq_A)
             + self.potential_expr(xq_A)
-            + 0.5 * ca.dot(xq_M - xq_A, ca.DM(self.K) @ (xq_M - xq_A))
+            + 0.5 * ca.dot(xq_M - xq_A, Ks @ (xq_M - xq_A))
         )
 
         return {
@@ -300,6 +344,14 @@ class ReducedModel:
             ),
             "imu": self._imu_function(),
             "rhs": rhs,
+            "Q_A_state": ca.Function("Q_A_state", [x], [Q_A], ["x"], ["Q_A"]),
+            "lateral": ca.Function(
+                "lateral",
+                [q, dq, ddq],
+                [self.lateral_expr([q, dq, ddq])],
+                ["q", "dq", "ddq"],
+                ["w"],
+            ),
             "energy": ca.Function("energy", [x], [energy], ["x"], ["E"]),
         }
 
@@ -359,14 +411,65 @@ class ReducedModel:
         res = {k: v[index] for k, v in zip(FLAT_OUTPUTS, out, strict=True)}
         return res if za.ndim == 3 else {k: v[0] for k, v in res.items()}
 
-    def imu(self, q_A: ArrayLike, dq_A: ArrayLike, ddq_A: ArrayLike) -> dict[str, FloatArray]:
-        """Accelerations and rates at the IMU points, :data:`IMU_OUTPUTS` -> (n, 3)."""
-        qs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in (q_A, dq_A, ddq_A)]
-        for name, a in zip(("q_A", "dq_A", "ddq_A"), qs, strict=True):
+    def elbow_correction_expr(self, z: list[Any], payload: Any = None) -> tuple[Any, Any]:
+        """(world, sensor frame): the elbow IMU's acceleration beyond the rigid kinematics at
+        q_A, d^2/dt^2 of its sideways offset (:func:`flexsim.lateral.elbow_offset`) along the
+        arm plane's normal; zeros without :attr:`beam_compliance`. ``z``: q_A and its
+        derivatives 1..4 (CasADi 3-vectors)."""
+        if not self.beam_compliance:
+            return ca.SX.zeros(3), ca.SX.zeros(3)
+        from flexsim.lateral import elbow_offset
+
+        q = z[0]
+        n = ca.vertcat(-ca.sin(q[0]), ca.cos(q[0]), 0.0)
+        a = time_derivatives(elbow_offset(self.params, z[:3], payload) * n, z, 2)[2]
+        _, R1, _ = self.kinematics.frames(q)
+        return a, R1.T @ a
+
+    @property
+    def elbow_correction(self) -> ca.Function:
+        """(z0..z4, theta) -> (world, sensor frame) of :meth:`elbow_correction_expr` (SX)."""
+
+        def build() -> ca.Function:
+            z = [_sym(f"z{k}") for k in range(5)]
+            theta = ca.SX.sym("theta", 2)
+            return ca.Function("elbow_correction", [*z, theta],
+                               list(self.elbow_correction_expr(z, theta)))  # fmt: skip
+
+        return self._parametric("elbow_correction", build)
+
+    @property
+    def _elbow_correction_compiled(self) -> MappedEvaluator:
+        return self._parametric("elbow_correction_compiled", lambda: MappedEvaluator(
+            compile_function(self.elbow_correction, enabled=self.compiled)))  # fmt: skip
+
+    def imu(
+        self,
+        q_A: ArrayLike,
+        dq_A: ArrayLike,
+        ddq_A: ArrayLike,
+        d3q_A: ArrayLike | None = None,
+        d4q_A: ArrayLike | None = None,
+    ) -> dict[str, FloatArray]:
+        """Accelerations and rates at the IMU points, :data:`IMU_OUTPUTS` -> (n, 3): the rigid
+        kinematics at q_A, and with :attr:`beam_compliance` and the jerk and snap given, the
+        elbow's sideways deflection relative to the TCP's azimuth added to its accelerometer
+        (:meth:`elbow_correction_expr`; what the robot's elbow IMU sees on a flat trajectory)."""
+        names = ("q_A", "dq_A", "ddq_A", "d3q_A", "d4q_A")
+        given = [a for a in (q_A, dq_A, ddq_A, d3q_A, d4q_A) if a is not None]
+        if (d3q_A is None) != (d4q_A is None):
+            raise ValueError("imu: give both d3q_A and d4q_A, or neither")
+        qs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in given]
+        for name, a in zip(names, qs, strict=False):
             if a.ndim != 2 or a.shape[1] != 3 or a.shape != qs[0].shape:
                 raise ValueError(f"imu: {name} must have shape (n, 3) like q_A, got {a.shape}")
         keep, index = _repeated_rows(*qs)
-        out = self.imu_compiled(*[a[keep] for a in qs])
+        out = list(self.imu_compiled(*[a[keep] for a in qs[:3]]))
+        if self.beam_compliance and len(qs) == 5:
+            rows = [a[keep] for a in qs]
+            dw, ds = self._elbow_correction_compiled(*rows, self._theta_rows(len(rows[0])))
+            out[0] = out[0] + dw
+            out[2] = out[2] + ds
         res = {k: v[index] for k, v in zip(IMU_OUTPUTS, out, strict=True)}
         return res if np.ndim(q_A) == 2 else {k: v[0] for k, v in res.items()}
 
@@ -398,7 +501,7 @@ class ReducedModel:
     def static_state(self, q_A: ArrayLike) -> FloatArray:
         """Equilibrium state (q_M, 0, q_A, 0) holding q_A against gravity: K (q_M - q_A) = -Q_G."""
         qa = np.asarray(q_A, dtype=float)
-        q_M = qa - np.linalg.solve(self.K, self.gravity_torque(qa))
+        q_M = qa - np.linalg.solve(self.K_spring, self.gravity_torque(qa))
         return np.concatenate([q_M, np.zeros(3), qa, np.zeros(3)])
 
     def consistent_state(self, z: ArrayLike) -> FloatArray:

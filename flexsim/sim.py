@@ -299,7 +299,13 @@ class MjcfPlant:
 # ---- the reduced model -----------------------------------------------------------------------
 class ReducedPlant:
     """The reduced model of eqs. (12)-(14) as a plant: classical RK4, ``substeps`` per cycle,
-    compiled once (the cycle map x_k, u_k -> sample at t_k, x_(k+1))."""
+    compiled once (the cycle map x_k, u_k -> sample at t_k, x_(k+1)).
+
+    With the beam model (``reduced.beam_compliance``) the link angles follow eq. (15') and the
+    IMUs read the rigid kinematics at them: the elbow's quasi-static sideways offset, which the
+    controller's references predict for the real robot, is not in this plant's elbow sensor, so
+    AC's torque loop sees it as an error (0.18 m/s^2 peak at the TCP on the fig.-6 line, against
+    2e-4 with the lumped model; the feed-forward alone stays exact)."""
 
     name = "reduced"
 
@@ -330,6 +336,9 @@ class ReducedPlant:
             k4 = f(xk + h * k3, Q_M)
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         ddq_A = f(x, ca.DM.zeros(3))[9:12]  # link acceleration does not depend on Q_M
+        # the rigid kinematics: the beams' quasi-static deflection of the beam model has no
+        # dynamics of its own, and its second derivative at the elbow would follow the motor
+        # torque at once (through the snap), a feedback path the real, massive beams do not have
         imu = m.functions["imu"](x[6:9], x[9:12], ddq_A)
         sample = ca.vertcat(x[0:3], x[3:6], imu[2], imu[3], imu[4], imu[5])
         return ca.Function(
@@ -351,14 +360,14 @@ class ReducedPlant:
         m = self.model
         q = np.array(q_M0, dtype=float)
         for _ in range(50):
-            r = m.K @ (q_M0 - q) + m.gravity_torque(q)
+            r = m.K_spring @ (q_M0 - q) + m.gravity_torque(q)
             if np.max(np.abs(r)) < 1e-10:
                 return q
             J = np.empty((3, 3))
             for j in range(3):
                 e = np.zeros(3)
                 e[j] = 1e-7
-                J[:, j] = (m.K @ (q_M0 - q - e) + m.gravity_torque(q + e) - r) / 1e-7
+                J[:, j] = (m.K_spring @ (q_M0 - q - e) + m.gravity_torque(q + e) - r) / 1e-7
             q = q - np.linalg.solve(J, r)
         raise SimulationUnstableError(
             f"no static equilibrium of the reduced model at q_M = {np.asarray(q_M0).tolist()}"
@@ -409,7 +418,7 @@ class ReducedPlant:
         out = {k: S[:, s].copy() for k, s in SAMPLE_LAYOUT.items()}
         out["q_A"] = X[:, 6:9].copy()
         _, out["tcp"] = m.kinematics.fk(X[:, 6:9])
-        out["Q_A_true"] = (X[:, 0:3] - X[:, 6:9]) @ m.K.T
+        out["Q_A_true"] = np.asarray(m.functions["Q_A_state"].map(len(X))(X.T)).T
         out["sigma_b"] = out["Q_A_true"] / m.params.tube.section_modulus  # eq. (34)
         out["bending_moment"] = np.zeros((len(X), 0))
         out["bending_moment_out"] = np.zeros((len(X), 0))
@@ -423,7 +432,8 @@ class ReducedPlant:
             "plant": "reduced",
             "integrator": "rk4",
             "substeps": self.substeps,
-            "K": self.model.K.tolist(),
+            "K": self.model.K_spring.tolist(),
+            "beam_compliance": self.model.beam_compliance,
             "params_digest": self.model.params.digest(),
         }
 
@@ -685,7 +695,7 @@ def simulate(
     model = used.model
     out = plant.results(t)
     qpos = out.pop("qpos", None)
-    imu = model.imu(z[0], z[1], z[2])
+    imu = model.imu(*z)
     _, tcp_des = model.kinematics.fk(z[0])
     out.update(
         Q_A_est=QE,

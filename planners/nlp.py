@@ -51,7 +51,9 @@ def nlp_solver(
     the linear ones first), its derivatives assembled from the compiled point blocks."""
     N, nw, d = grid.N, grid.nw, grid.d
     x = ca.MX.sym("x", nw)
-    p = ca.MX.sym("p", 2)  # the payload theta: a parameter, so a new payload builds nothing
+    # the payload and the motion (the point rows' theta): a parameter, so a new payload or a
+    # new motion builds nothing
+    p = ca.MX.sym("p", full.g.size1_in(1))
     lam_f = ca.MX.sym("lam_f")
     nu = 6 * d + 1
     n_pts = grid.n_full
@@ -82,6 +84,9 @@ def nlp_solver(
     ipopt_opts: dict[str, Any] = {
         "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+        # the multipliers of the parameters (payload, motion) would need the point rows'
+        # derivative with respect to them, which the compiled code leaves out
+        "calc_lam_p": False,
         "ipopt.linear_solver": "mumps",
         # AMF ordering. The ordering changes the pivots, so the inertia corrections, so the
         # iteration count: at N = 200 (four cases, same optimum to 5 digits; 2026-12-13) MUMPS'

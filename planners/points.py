@@ -60,9 +60,10 @@ def limits_of(limits: Mapping[str, FloatArray], names: Sequence[str]) -> FloatAr
 @dataclass(frozen=True)
 class PointType:
     """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
-    u = (s_0..s_4, T, s_4 left) in one vector and the payload theta (2,) of
-    :data:`flexsim.reduced.PAYLOAD_KEYS`: g(u, theta), J(u, theta) = dg/du, H(u, theta, lam) =
-    d^2 (lam^T g) / du^2 (theta is the NLP's parameter: a new payload compiles nothing). The
+    u = (s_0..s_4, T, s_4 left) in one vector and the parameters theta: the payload (2,) of
+    :data:`flexsim.reduced.PAYLOAD_KEYS`, then the problem's ``param`` (a line's end points):
+    g(u, theta), J(u, theta) = dg/du, H(u, theta, lam) = d^2 (lam^T g) / du^2 (theta is the
+    NLP's parameter: a new payload or a new motion compiles nothing). The
     rows (:func:`point_rows`) are the bounded quantities, the problem's extra rows,
     then :data:`CONTROL_DEPENDENT` with the control of the interval before the point (a node's
     left side). The compiled rows are physical (N m, rad/s, ...); ``scale`` (1 / bound)
@@ -77,6 +78,7 @@ class PointType:
     scale: FloatArray
 
     n_extra: int = 0  # the problem's extra rows (their scale is 1)
+    key: str = ""  # the compiled library's cache key: what the rows are (model, problem, code)
 
     @property
     def m(self) -> int:
@@ -107,9 +109,12 @@ def point_functions(name: str, u: ca.SX, theta: ca.SX, rows: ca.SX) -> list[ca.F
     out = ca.SX.sym("out", rows.shape[0])
     return [
         ca.Function(f"{name}_g", [u, theta], [rows]),
-        # CasADi's name for the derivative of {name}_g, so its reverse mode (which nlpsol
-        # builds for the final multipliers) exists for the compiled function too; the NLP's
-        # Jacobian calls the same code (one copy: it is a quarter of the library)
+        # the NLP's Jacobian: with respect to u only (with a line's six end-point values in
+        # theta, the derivative with respect to theta is 1.8x the code of this one)
+        ca.Function(f"{name}_jac", [u, theta], [J]),
+        # CasADi's name for the derivative of {name}_g, with respect to every input, so the
+        # reverse mode nlpsol builds (for the parameters' multipliers) exists for the
+        # compiled function too; the solves do not evaluate it (calc_lam_p off)
         ca.Function(
             f"jac_{name}_g",
             [u, theta, out],
@@ -122,7 +127,8 @@ def point_functions(name: str, u: ca.SX, theta: ca.SX, rows: ca.SX) -> list[ca.F
 
 
 def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """(u, theta, rows): the symbolic point input, the payload and the constraint rows
+    """(u, theta, rows): the symbolic point input, the parameters (payload, then the
+    problem's :attr:`~flexsim.planners.problem.TimeOptimalProblem.param`) and the constraint rows
     (bounded quantities in physical units, the problem's extra rows, then Q_M,motor and d2Q_A
     on the left side).
 
@@ -137,11 +143,12 @@ def point_rows(problem: TimeOptimalProblem, model: ReducedModel) -> tuple[ca.SX,
     s_left = [*s[:4], u[5 * d + 1 :]]
     names = ("q_M", "dq_M", "ddq_M", "Q_M", "Q_M_motor", "Q_A", "dQ_A", "ddQ_A")
     flat = model.parametric["flat"]
-    theta = ca.SX.sym("theta", 2)
+    theta = ca.SX.sym("theta", 2 + problem.param.size)
+    payload, p = theta[:2], theta[2:]
 
     def outputs(sj: list[Any]) -> tuple[list[Any], dict[str, Any]]:
-        z = problem.z_of([sj[j] / T**j for j in range(5)])
-        return z, dict(zip(names, flat(*z, theta), strict=True))
+        z = problem.z_of([sj[j] / T**j for j in range(5)], p)
+        return z, dict(zip(names, flat(*z, payload), strict=True))
 
     z, f = outputs(s)
     quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
@@ -175,25 +182,22 @@ def point_type_for(problem: TimeOptimalProblem, model: ReducedModel) -> PointTyp
     # this module, the problems' chains and everything they import (the model, kinematics,
     # paths): a change in any of them builds the rows anew
     code = source_digest(__name__, "flexsim.planners.problems")
-    # the bounds only scale the rows and the payload is an input (outside the compiled code):
-    # changing either recompiles nothing
-    params = model.params.digest(without=("limits.", "payload."))
-    key = hashlib.sha256(f"{problem.kind}|{problem.key}|{params}|{code}".encode())
+    # the bounds only scale the rows, and the payload and the problem's param (the motion)
+    # are inputs (outside the compiled code): changing any of them recompiles nothing
+    params = model.params.digest(without=("limits.", "payload.", "path.start", "path.end"))
+    key = hashlib.sha256(
+        f"{problem.kind}|{problem.key}|{problem.param.size}|{params}|{code}".encode()
+    )
     name = f"{problem.kind}_point"
-    names = [f"{name}_g", f"jac_{name}_g", f"{name}_hess"]
+    names = [f"{name}_g", f"{name}_jac", f"jac_{name}_g", f"{name}_hess"]
 
     def build() -> list[ca.Function]:
         return point_functions(name, *point_rows(problem, model))
 
     lib = cached_library(name, key.hexdigest(), names, build, enabled=model.compiled)
-    g, jac_g, hess = (lib[n] for n in names)
-    u = ca.MX.sym("u", g.size1_in(0))
-    theta = ca.MX.sym("theta", g.size1_in(1))
-    jac = ca.Function(f"{name}_jac", [u, theta],
-                      [jac_g(u, theta, ca.MX.zeros(g.size1_out(0)))[0]])  # fmt: skip
-    return PointType(g, jac, hess, lb, ub, np.ones(lb.size), n_extra).with_limits(
-        model_limits(model)
-    )
+    g, jac, hess = lib[names[0]], lib[names[1]], lib[names[3]]
+    point = PointType(g, jac, hess, lb, ub, np.ones(lb.size), n_extra, key.hexdigest())
+    return point.with_limits(model_limits(model))
 
 
 def model_limits(model: ReducedModel) -> dict[str, FloatArray]:

@@ -193,7 +193,8 @@ class TimeOptimalProblem:
     Attributes:
         kind: "pctom" or "ptptom".
         d: chain dimension (1 or 3).
-        z_of: symbolic map (chain derivatives x^(0..4) as d-vectors) -> z = q_A^(0..4).
+        z_of: symbolic map (chain derivatives x^(0..4) as d-vectors, the problem's parameter
+            vector p) -> z = q_A^(0..4).
         z_numeric: the same numerically, (5, n, d) -> (5, n, 3).
         x_start, x_end: chain state (4, d) at both ends (rest).
         scale: (5, d) magnitude of the normalised derivatives s_0..s_4.
@@ -202,13 +203,15 @@ class TimeOptimalProblem:
         extra: optional symbolic extra constraints of a point (rows, lb, ub), e.g. dsigma >= 0.
         jerk_is_state: the jerk q_A^(3) is a state of the chain (PTPTOM), so it is linear within
             each interval and its node bounds imply the mid-point ones.
-        key: what ``z_of`` and ``extra`` depend on beyond the model (e.g. a hash of the path),
-            part of the key of the compiled point functions.
+        key: what ``z_of`` and ``extra`` depend on beyond the model and ``param`` (e.g. the
+            path's family), part of the key of the compiled point functions.
+        param: numeric values of the parameter p of ``z_of`` (e.g. a line's end points): an
+            input of the compiled rows, like the payload, so a new motion compiles nothing.
     """
 
     kind: str
     d: int
-    z_of: Callable[[list[Any]], list[Any]]
+    z_of: Callable[[list[Any], Any], list[Any]]
     z_numeric: Callable[[FloatArray], FloatArray]
     x_start: FloatArray
     x_end: FloatArray
@@ -217,6 +220,11 @@ class TimeOptimalProblem:
     extra: Callable[[list[Any]], tuple[Any, FloatArray, FloatArray]] | None = None
     jerk_is_state: bool = False  # the jerk is a chain state (PTPTOM): see row_bounds
     key: str = ""  # identifies z_of and extra (e.g. the path) for the compiled-code cache
+    param: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    def point_parameters(self, payload: FloatArray) -> FloatArray:
+        """The compiled rows' parameter vector: the payload theta, then :attr:`param`."""
+        return np.concatenate([np.asarray(payload, dtype=float).reshape(-1), self.param])
 
 
 def polynomial_guess(start: FloatArray, move: FloatArray) -> Callable[[FloatArray], FloatArray]:

@@ -24,11 +24,22 @@ __all__ = ["pctom_problem", "ptptom_problem"]
 
 
 def pctom_problem(path: Path) -> TimeOptimalProblem:
-    """The PCTOM chain (d = 1) along ``path``."""
-    chain = path.joint_chain
+    """The PCTOM chain (d = 1) along ``path``. A path of a family (a line) puts its numeric
+    values (the end points) in the problem's ``param``, so every member shares the compiled
+    rows; another path is compiled into them."""
+    if path.family is not None and path.family_values is not None:
+        family_chain = path.joint_chain_family
+        param = np.asarray(path.family_values, dtype=float).copy()
+        key = _family_key(path)
 
-    def z_of(x: list[ca.SX]) -> list[ca.SX]:
-        return list(chain(*x))
+        def z_of(x: list[ca.SX], p: ca.SX) -> list[ca.SX]:
+            return list(family_chain(*x, p))
+    else:
+        chain = path.joint_chain
+        param, key = np.zeros(0), _path_key(path)
+
+        def z_of(x: list[ca.SX], p: ca.SX) -> list[ca.SX]:
+            return list(chain(*x))
 
     def z_numeric(x: np.ndarray) -> np.ndarray:
         return path.joint_derivatives(x[:, :, 0])
@@ -43,19 +54,32 @@ def pctom_problem(path: Path) -> TimeOptimalProblem:
     return TimeOptimalProblem(
         kind="pctom", d=1, z_of=z_of, z_numeric=z_numeric, x_start=start, x_end=end,
         scale=POLY_SCALE[:, None].copy(), guess=polynomial_guess(np.zeros(1), np.ones(1)),
-        extra=extra, key=_path_key(path),
+        extra=extra, key=key, param=param,
     )  # fmt: skip
+
+
+def _kinematics_key(path: Path) -> str:
+    k = path.kinematics
+    return f"{k.shoulder.tolist()}|{k.l1}|{k.l2}|{k.elbow_up}"
 
 
 def _path_key(path: Path) -> str:
     """Hash of what the PCTOM rows depend on beyond the model: r(sigma) and the elbow branch."""
-    k = path.kinematics
-    blob = f"{path.r.serialize()}|{k.shoulder.tolist()}|{k.l1}|{k.l2}|{k.elbow_up}"
+    blob = f"{path.r.serialize()}|{_kinematics_key(path)}"
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _family_key(path: Path) -> str:
+    """Hash of the path's family (not of its member) and the elbow branch."""
+    assert path.family is not None
+    blob = f"family|{path.family.serialize()}|{_kinematics_key(path)}"
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def ptptom_problem(q_start: ArrayLike, q_end: ArrayLike) -> TimeOptimalProblem:
-    """The PTPTOM chain (d = 3) between two link-angle vectors (rest at both ends)."""
+    """The PTPTOM chain (d = 3) between two link-angle vectors (rest at both ends). The rows
+    do not depend on the end points (they enter the NLP's linear boundary rows only), so every
+    motion shares the compiled rows."""
     q0 = np.asarray(q_start, dtype=float)
     q1 = np.asarray(q_end, dtype=float)
     if q0.shape != (3,) or q1.shape != (3,):
@@ -69,7 +93,7 @@ def ptptom_problem(q_start: ArrayLike, q_end: ArrayLike) -> TimeOptimalProblem:
     scale = POLY_SCALE[:, None] * move[None, :]
     scale[0] = np.maximum(np.maximum(np.abs(q0), np.abs(q1)), move)
 
-    def z_of(x: list[ca.SX]) -> list[ca.SX]:
+    def z_of(x: list[ca.SX], p: ca.SX) -> list[ca.SX]:
         return list(x)
 
     def z_numeric(x: np.ndarray) -> np.ndarray:

@@ -150,7 +150,9 @@ def _cached_solver(model: ReducedModel, full: PointType, grid: Grid, P: Any, D: 
     for a in (P.data, P.indices, P.indptr, np.asarray(D.nonzeros()), np.asarray(b).ravel(),
               keep, full.scale, full.lb, full.ub):  # fmt: skip
         h.update(np.ascontiguousarray(a).tobytes())
-    h.update(f"{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
+    # the library's key: two problems of one kind (two paths compiled into their rows) have
+    # the same NLP structure but other rows
+    h.update(f"{full.key}|{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
              f"{options.regularization}|{sorted(options.ipopt.items())}".encode())  # fmt: skip
     cache: OrderedDict[str, ca.Function] = model._shared.setdefault("nlp_solvers", OrderedDict())
     key = h.hexdigest()
@@ -205,6 +207,7 @@ def solve(
     D, b = grid.linear_constraints(problem.x_start, problem.x_end)
     P = grid.point_map()
     bounded = rows.bounded
+    theta = problem.point_parameters(model.payload)
     x0, lam0, lamx0 = _initial_point(problem, grid, bounded, warm_start, initial)
     keep = bounded
     if lam0 is not None and options.screen_margin is not None:
@@ -212,6 +215,7 @@ def solve(
         # payload keeps the same rows, so its NLP is the one already built (solver cache)
         assert warm_start is not None
         theta0 = np.asarray(warm_start.solution.get("theta", model.payload), dtype=float)
+        theta0 = problem.point_parameters(theta0[:2])
         keep = rows.near(row_values(full, P, D, b, x0, theta0), options.screen_margin)
     lbx = -np.inf * np.ones(grid.nw)
     ubx = np.inf * np.ones(grid.nw)
@@ -230,7 +234,7 @@ def solve(
         if lam0 is not None and lamx0 is not None:
             duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
         with interruptible():
-            sol = solver(x0=x0, p=model.payload, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
+            sol = solver(x0=x0, p=theta, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
                          ubg=rows.ub[keep], **duals)  # fmt: skip
         t0 = time.perf_counter()
         last_s = t0 - t1
@@ -262,7 +266,7 @@ def solve(
         if keep.size == bounded.size:
             break
         # every row left out must hold at the solution (IPOPT's own tolerance on the others)
-        values = row_values(full, P, D, b, xs, model.payload)
+        values = row_values(full, P, D, b, xs, theta)
         left_out = np.setdiff1d(bounded, keep)
         excess = np.maximum(values - rows.ub, rows.lb - values)[left_out]
         if np.max(excess) <= 0.0:

@@ -290,8 +290,9 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
 
 def row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
                 w: FloatArray, theta: FloatArray) -> FloatArray:  # fmt: skip
-    """Every constraint row at the decision vector ``w`` and payload ``theta``, the point
-    rows divided by their bounds (as in the NLP)."""
+    """Every constraint row at the decision vector ``w`` and point parameters ``theta``
+    (payload, then the problem's param), the point rows divided by their bounds (as in the
+    NLP)."""
     nu = full.g.size1_in(0)
     n_pts = P.shape[0] // nu
     U = (P @ w).reshape(n_pts, nu).T

@@ -9,10 +9,13 @@ from flexsim.metrics import (
     case_metrics,
     dQ_A_true,
     max_abs,
+    residual_axis_share,
+    residual_bands,
     residual_vibration,
     residual_vibration_per_axis,
     rms_tcp_acc_error,
     sigma_b_est,
+    stop_error,
 )
 from flexsim.params import RobotParams
 from flexsim.runlog import RUN_FIELDS, RunLog
@@ -47,6 +50,31 @@ def test_rms_and_residual_vibration_known_signals() -> None:
     assert peak > 0.79
     per_axis = residual_vibration_per_axis(r)
     assert per_axis[0] == 0.0 and per_axis[1] == pytest.approx(peak, rel=1e-12)
+
+
+def test_residual_bands_split_a_slow_error_from_a_ringing_mode() -> None:
+    """A 2 Hz error of 0.6 m/s^2 on y plus a 12 Hz one of 0.2 m/s^2 on x, over the whole
+    run: the low band holds the first, the high band the second, to the filter's accuracy
+    (the zero-phase 4th-order Butterworth at 4 Hz passes 99.6 % at 2 Hz, 1e-7 at 12 Hz), and
+    the energy shares over the 0.5 s window (whole periods of both) are 0.6^2 : 0.2^2."""
+    r = _run(hold=2.0)
+    t = r.t
+    r["a2"][:, 1] = 0.6 * np.sin(2 * np.pi * 2.0 * t + 0.3)
+    r["a2"][:, 0] = 0.2 * np.sin(2 * np.pi * 12.0 * t)
+    low, high = residual_bands(r)
+    assert low == pytest.approx(0.6, rel=1e-2)
+    assert high == pytest.approx(0.2, rel=2e-2)
+    share = residual_axis_share(r)
+    assert sum(share) == pytest.approx(1.0)
+    assert share[1] / share[0] == pytest.approx(9.0, rel=0.01) and share[2] == 0.0
+
+
+def test_stop_error_is_the_error_at_the_end_of_the_motion() -> None:
+    r = _run()
+    k = int(np.flatnonzero(r.phase("motion"))[-1])
+    r["a2"][k] = [0.0, 3.0, 4.0]
+    r["a2"][k + 1 :] = 100.0  # after t_e: not the stop
+    assert stop_error(r) == pytest.approx(5.0)
 
 
 def test_residual_vibration_needs_a_long_enough_hold() -> None:

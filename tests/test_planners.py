@@ -21,7 +21,7 @@ from flexsim.planners.problem import (
     PlanningError,
     SolveStatus,
 )
-from flexsim.planners.ptptom import plan_ptptom
+from flexsim.planners.ptptom import plan_ptptom, ptptom_problem
 from flexsim.planners.results import PlanResult, chattering
 from flexsim.planners.toppra_baseline import plan_toppra
 from flexsim.reduced import ReducedModel, build_reduced_model
@@ -281,6 +281,47 @@ def test_compiled_rows_do_not_depend_on_the_bounds(
         with pytest.raises(Looked):
             points.point_type_for(problem, m)
     assert keys[0] == keys[1] != keys[2]
+
+
+def test_a_new_motion_compiles_nothing(
+    model: ReducedModel, line: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Another line, or the paper's line under other end points in the parameter file, looks
+    up the same point library for PCTOM and PTPTOM: the motion is an input of its rows."""
+    keys: list[str] = []
+
+    class Looked(Exception):
+        pass
+
+    def spy(name: str, key: str, *args: Any, **kw: Any) -> Any:
+        keys.append(key)
+        raise Looked
+
+    monkeypatch.setattr(points, "cached_library", spy)
+    other = Path.line([1.2, -0.6, -0.3], [1.0, 0.9, 0.5], model.kinematics)
+    moved = build_reduced_model(with_overrides(model.params, {"path.start": [1.3, 0.0, 0.2]}))
+    for m, p in ((model, line), (model, other), (moved, other)):
+        for problem in (pctom_problem(p), ptptom_problem([0.1, 0.2, -1.0], [0.5, 0.4, -0.8])):
+            with pytest.raises(Looked):
+                points.point_type_for(problem, m)
+    assert len(set(keys[0::2])) == 1 and len(set(keys[1::2])) == 1
+    # a path that is no line of the family is compiled into its rows: its own library
+    fixed = replace(other, family=None, family_values=None)
+    with pytest.raises(Looked):
+        points.point_type_for(pctom_problem(fixed), model)
+    assert keys[-1] != keys[0]
+
+
+def test_a_line_as_input_gives_the_plan_of_the_line_compiled_in(model: ReducedModel) -> None:
+    """The line's end points as parameters of the rows (a new motion compiles nothing) give
+    the same plan as the rows with the line compiled into them (CasADi's VM for both)."""
+    vm = replace(model, compiled=False, _shared={})
+    family = Path.line([1.2, -0.6, -0.3], [1.0, 0.9, 0.5], vm.kinematics)
+    fixed = replace(family, family=None, family_values=None)
+    opts = PlannerOptions(N=20)
+    a, b = plan_pctom(vm, family, opts), plan_pctom(vm, fixed, opts)
+    assert a.t_e == pytest.approx(b.t_e, rel=1e-9)
+    assert a.iterations == b.iterations
 
 
 def test_toppra_baseline_is_faster_but_violates_higher_orders(

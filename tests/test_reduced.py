@@ -72,7 +72,10 @@ def test_static_state_is_an_equilibrium(model: ReducedModel) -> None:
 
 
 def test_energy_conserved_without_input(params: RobotParams) -> None:
-    model = build_reduced_model(params)  # friction is zero in the default file
+    """The paper's lumped model (eq. 14 with one K) conserves its energy; with the beams'
+    quasi-static out-of-plane deflection (flexsim.lateral) the model has no potential for it."""
+    lumped = with_overrides(params, {"reduced.beam_compliance": False})
+    model = build_reduced_model(lumped)  # friction is zero in the default file
     q0 = np.array([0.2, 0.3, -1.0])
     x0 = model.static_state(q0)
     x0[3:6] = [0.5, -0.4, 0.8]  # motor velocity kick
@@ -129,10 +132,15 @@ def test_flat_map_derivatives_match_finite_differences(model: ReducedModel, line
             fd = _central(f[val], h)[0]
             scale = np.max(np.abs(f[der])) + 1.0
             np.testing.assert_allclose(f[der][1], fd, atol=2e-6 * scale, err_msg=der)
-    # Q_M = M_M ddq_M + Q_A, and Q_A = K (q_M - q_A): eqs. (12), (14)
+    # Q_M = M_M ddq_M + Q_A, and Q_A = K (q_M - q_A - e1 w): eqs. (12), (14), (15')
     z = ref.flat_output(t)
     f = model.flat_outputs(z)
-    np.testing.assert_allclose(f["Q_A"], (f["q_M"] - z[0]) @ model.K.T, atol=1e-9)
+    lateral = model.functions["lateral"]
+    w = np.array([float(lateral(*(zk[i] for zk in z[:3]))) for i in range(len(t))])
+    assert model.beam_compliance and np.max(np.abs(w)) > 1e-3  # the beams' share is there
+    defl = f["q_M"] - z[0]
+    defl[:, 0] -= w
+    np.testing.assert_allclose(f["Q_A"], defl @ model.K_spring.T, atol=1e-9)
     np.testing.assert_allclose(f["Q_M"], model.M_M * f["ddq_M"] + f["Q_A"], atol=1e-9)
     np.testing.assert_allclose(f["Q_M_motor"], f["Q_M"] / model.params.drives.gear_ratio)
 

@@ -19,10 +19,10 @@ from flexsim.mjcf import (
     build_robot,
     single_factorization_model,
 )
-from flexsim.params import RobotParams
+from flexsim.params import RobotParams, with_overrides
 from flexsim.path import Path as FlexPath
 from flexsim.planners.polynomial import polynomial_trajectory
-from flexsim.reduced import ReducedModel
+from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.rerun_log import write_rrd
 from flexsim.runlog import RunLog, RunLogFileError
 from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions, simulate
@@ -39,6 +39,12 @@ def fig6(model: ReducedModel, line: FlexPath) -> Trajectory:
 
 
 @pytest.fixture(scope="module")
+def lumped(params: RobotParams) -> ReducedModel:
+    """The paper's reduced model: one lumped K, no beam deflection (eq. 14 as written)."""
+    return build_reduced_model(with_overrides(params, {"reduced.beam_compliance": False}))
+
+
+@pytest.fixture(scope="module")
 def robot(params: RobotParams):  # type: ignore[no-untyped-def]
     return build_robot(params, MjcfOptions(timestep=4e-4))
 
@@ -51,13 +57,13 @@ def mjcf_runs(robot, model: ReducedModel, fig6: Trajectory) -> dict[str, RunLog]
     }
 
 
-def test_ac_on_the_reduced_model_is_almost_exact(model: ReducedModel, fig6: Trajectory) -> None:
-    """Zero noise, no delay: the feed-forward is exact there; measured max error 1.9e-4 m/s^2
-    (ZOH of the drive command and RK4), q_A within 1.2e-6 rad."""
+def test_ac_on_the_reduced_model_is_almost_exact(lumped: ReducedModel, line: FlexPath) -> None:
+    """Zero noise, no delay, the paper's lumped model: the feed-forward is exact there;
+    measured max error 1.9e-4 m/s^2 (ZOH of the drive command and RK4), q_A within 1.2e-6 rad."""
     run = simulate(
-        ReducedPlant(model),
-        make_controller("ac", model),
-        fig6,
+        ReducedPlant(lumped),
+        make_controller("ac", lumped),
+        polynomial_trajectory(lumped, line, 1.05),
         SimOptions(sensor_delay=0.0, hold=0.3),
     )
     e = run["a2"] - run["a2_des"]
@@ -66,16 +72,32 @@ def test_ac_on_the_reduced_model_is_almost_exact(model: ReducedModel, fig6: Traj
     assert run.meta["sensor_delay_cycles"] == 0
 
 
-def test_eq18_torque_reference_is_what_costs_accuracy(
-    model: ReducedModel, fig6: Trajectory
-) -> None:
+def test_feedforward_is_exact_on_the_beam_model(model: ReducedModel, fig6: Trajectory) -> None:
+    """With the beams' out-of-plane deflection (eq. 15') the feed-forward alone (every gain
+    0) drives the reduced plant along z: measured q_A within 4.1e-7 rad, a2 within 1e-5 m/s^2;
+    the closed loop's torque loop sees the elbow offset the plant's rigid sensor lacks
+    (measured 0.18 m/s^2 peak)."""
+    assert model.beam_compliance
+    law = make_controller("ac", model)
+    zero = dataclasses.replace(law.gains, K_PM=np.zeros(3), K_DM=np.zeros(3),
+                               K_PQ=np.zeros(3), K_DQ=np.zeros(3))  # fmt: skip
+    opts = SimOptions(sensor_delay=0.0, hold=0.3)
+    ff = simulate(ReducedPlant(model), make_controller("ac", model, gains=zero), fig6, opts)
+    assert np.max(np.abs(ff["q_A"] - ff["q_A_des"])) < 1e-6
+    assert np.max(np.abs(ff["a2"] - ff["a2_des"])) < 1e-4
+    ac = simulate(ReducedPlant(model), law, fig6, opts)
+    assert np.max(np.abs(ac["a2"] - ac["a2_des"])) < 0.3
+
+
+def test_eq18_torque_reference_is_what_costs_accuracy(lumped: ReducedModel, line: FlexPath) -> None:
     """The paper's literal Q_A,d of eq. (18) against the eq.-(20) estimate: the estimator's
     lumped-mass error becomes a disturbance (measured: 0.19 vs 0.003 m/s^2 peak)."""
     opts = SimOptions(sensor_delay=0.0, hold=0.3)
+    fig6 = polynomial_trajectory(lumped, line, 1.05)
     lit = simulate(
-        ReducedPlant(model), make_controller("ac", model, torque_reference="eq18"), fig6, opts
+        ReducedPlant(lumped), make_controller("ac", lumped, torque_reference="eq18"), fig6, opts
     )
-    con = simulate(ReducedPlant(model), make_controller("ac", model), fig6, opts)
+    con = simulate(ReducedPlant(lumped), make_controller("ac", lumped), fig6, opts)
     err = [np.max(np.abs(r["a2"] - r["a2_des"])) for r in (lit, con)]
     assert err[0] > 10 * err[1]
 
