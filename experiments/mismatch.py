@@ -16,25 +16,23 @@ A rerun in the same folder skips the samples already in the table.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import functools
 import hashlib
 import json
 import math
-import multiprocessing
 import os
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from flexsim._exports import require
 from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
+from flexsim.experiments.study_exec import check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
@@ -279,142 +277,11 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
 MAX_WORKERS = 256
 
 
-#: in a pool worker process only: the queue it reports each sample it starts on (set by
-#: _worker_init), so the parent knows which samples a dead worker held
-_STARTED: Any = None
-
-
-def _worker_init(started: Any, parent: int) -> None:
-    """In each pool worker: Ctrl-C is the parent's to handle (one line, not a traceback per
-    worker), on Linux the worker dies with the parent (no orphans after a SIGKILL), and it
-    reports the samples it starts on ``started``."""
-    import signal
-    import sys
-
-    global _STARTED
-    _STARTED = started
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        PR_SET_PDEATHSIG = 1
-        try:
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-        except OSError:
-            pass
-    if os.getppid() != parent:  # the parent died while this worker was starting
-        os._exit(1)
-
-
-def _run_reported(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list[dict[str, Any]]:
-    if _STARTED is not None:
-        _STARTED.put(task.index)
-    return run_sample(task, trajectories)
-
-
-def _pool(workers: int) -> tuple[cf.ProcessPoolExecutor, Any]:
-    """A pool of ``workers`` processes and the queue its workers report started samples on."""
-    # spawn, not fork: the parent holds CasADi / MuJoCo / BLAS state that fork would copy
-    ctx = multiprocessing.get_context("spawn")
-    started = ctx.SimpleQueue()
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                                initargs=(started, os.getpid()))  # fmt: skip
-    return ex, started
-
-
 def _failed_rows(task: SampleTask, trajectories: Mapping[str, Trajectory],
                  why: str) -> list[dict[str, Any]]:  # fmt: skip
     """The rows of a sample whose worker died: recorded as failed, with why."""
     return [{"sample": task.index, "case": c, **task.values, **{k: math.nan for k in METRICS},
              "t_e": trajectories[c].duration, "error": why} for c in task.config.cases]  # fmt: skip
-
-
-def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> None:
-    """Warn about a plain ``tcp://`` scheduler off this machine: whoever reaches its port runs
-    code on every worker (and in this process's results). ``tls://`` needs ``security``."""
-    import ipaddress
-    import urllib.parse
-
-    u = urllib.parse.urlparse(address)
-    if u.scheme not in ("tcp", "tls"):
-        raise ValueError(f"scheduler address {address!r} must be tcp://host:port or "
-                         "tls://host:port")  # fmt: skip
-    if u.scheme == "tls" and security is None:
-        raise ValueError(f"a tls:// scheduler needs --tls-ca-file, --tls-cert and --tls-key "
-                         f"({address})")  # fmt: skip
-    host = u.hostname or ""
-    try:
-        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        loopback = False
-    if u.scheme == "tcp" and not loopback:
-        say(f"warning: the scheduler {address} is plain tcp:// off this machine: anyone who can "
-            "reach its port can run code on its workers; use tls:// with certificates "
-            "(--tls-ca-file, --tls-cert, --tls-key)")  # fmt: skip
-
-
-def _execute(
-    tasks: Sequence[SampleTask],
-    trajectories: Mapping[str, Trajectory],
-    workers: int,
-    scheduler: str | None,
-    security: Any = None,
-) -> Iterator[list[dict[str, Any]]]:
-    """Yield each sample's rows as it finishes. A local worker that dies (killed, out of
-    memory) fails the samples it held, each recorded with why; the pool is started again for
-    the rest."""
-    if scheduler is not None:
-        distributed = require("distributed", "dask", "a Dask cluster (--scheduler)")
-        Client, as_completed = distributed.Client, distributed.as_completed
-
-        with Client(scheduler, security=security) as client:
-            shared = client.scatter(dict(trajectories), broadcast=True)
-            futures = {client.submit(run_sample, t, shared, pure=False): t for t in tasks}
-            for fut in as_completed(futures):
-                try:
-                    yield fut.result()
-                except Exception as e:  # a lost worker: the sample fails, the study goes on
-                    yield _failed_rows(futures[fut], trajectories,
-                                       f"worker failed: {type(e).__name__}: {e}")  # fmt: skip
-        return
-    if workers <= 1:
-        for t in tasks:
-            yield run_sample(t, trajectories)
-        return
-    pending = {t.index: t for t in tasks}
-    while pending:
-        ex, started = _pool(workers)
-        with ex:
-            futs = {ex.submit(_run_reported, t, trajectories): t for t in pending.values()}
-            broken = False
-            for f in cf.as_completed(futs):
-                try:
-                    rows = f.result()
-                except cf.process.BrokenProcessPool:
-                    broken = True
-                    continue
-                del pending[futs[f].index]
-                yield rows
-        if broken:
-            # the pool is gone with every sample it had started: each of those runs again
-            # alone, so a sample that kills its worker again is the one recorded as failed
-            held = set()
-            while not started.empty():
-                held.add(started.get())
-            for i in sorted(held & set(pending)) or sorted(pending)[:1]:
-                yield _run_alone(pending.pop(i), trajectories)
-
-
-def _run_alone(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list[dict[str, Any]]:
-    """One sample in a pool of its own: its rows, or failed rows if its worker dies."""
-    ex, _ = _pool(1)
-    with ex:
-        fut = ex.submit(_run_reported, task, trajectories)
-        try:
-            return fut.result()
-        except cf.process.BrokenProcessPool:
-            return _failed_rows(task, trajectories, "worker died (killed or out of memory) "
-                                                    "while running this sample")  # fmt: skip
 
 
 def study_trajectories(
@@ -488,8 +355,13 @@ def run_study(
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
     where = f"Dask scheduler {scheduler}" if scheduler else f"{n_workers} local worker(s)"
     say(f"mismatch: {len(tasks)} samples x {len(config.cases)} cases on {where}")
+
+    def failed_rows(task: SampleTask, why: str) -> list[dict[str, Any]]:
+        return _failed_rows(task, trajectories, why)
+
     with steps(progress, "mismatch samples", len(tasks)) as advance:
-        for rows in _execute(tasks, trajectories, n_workers, scheduler, security):
+        for rows in execute(tasks, run_sample, trajectories, failed_rows, workers=n_workers,
+                            scheduler=scheduler, security=security):  # fmt: skip
             append_rows(table, rows, columns)
             failed = sum(1 for r in rows if r["error"])
             advance(f"sample {rows[0]['sample']}"

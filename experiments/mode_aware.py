@@ -1,42 +1,57 @@
 """The mode-aware elastic plans: the paper's bounds, plus what the vibration the reduced model does
 not know asks for.
 
-On the MJCF robot the paper's elastic plans leave a residual vibration that is the second
-out-of-plane mode of the end pose (bending of beam 2 against beam 1's bending and torsion, which
-the reduced model's one lumped out-of-plane spring cannot have; 13.95 Hz, damping ratio 0.077 in
-closed loop with AC, ``flexsim modes``), excited by plans that switch dQ_A between 0 and its
-bound within a few milliseconds. A mode-aware plan keeps every bound of the paper and adds
+On the MJCF robot the paper's elastic plans leave a residual vibration that is mostly the
+lightly damped closed-loop modes of the motion's end pose (the second out-of-plane mode: beam 2
+bending against beam 1's bending and torsion, 6-14 Hz over the workspace, damping ratios
+0.02-0.2 with AC, ``flexsim modes``), excited by plans that switch dQ_A between 0 and its bound
+within a few milliseconds. A mode-aware plan keeps every bound of the paper and adds, by rule
+(:class:`ModeAwareRule`), from the modal analysis at the end pose:
 
-* a bound on d2Q_A/dt2 (``ddQ_A``): dQ_A may change only gradually, which removes the broad-band
-  excitation of the switches (and the real gear's ringing near 100 Hz that made the true |dQ_A|
-  exceed its bound), and
-* an input shaper planned into the problem (:func:`flexsim.planners.stages.solve_shaped`) at the
-  lightly damped closed-loop modes of the end pose (:func:`end_pose_modes`): every bound holds
-  on the shaped trajectory the robot receives.
+* a bound on d2Q_A/dt2 (``ddQ_A``): dQ_A may go from 0 to its bound only over
+  ``ramp_periods`` periods of the lowest lightly damped mode, ddQ_A = dQ_A,max f_1 /
+  ramp_periods. A ramp of duration tau in dQ_A is a step filtered by a boxcar of length tau,
+  whose spectrum |sinc(f tau)| is zero at f = 1 / tau and falls as 1 / (pi f tau) above: at
+  one period the ramp puts a zero on the mode and damps everything above it (the real gear's
+  ringing near 100 Hz included);
+* an input shaper planned into the problem (:func:`flexsim.planners.stages.solve_shaped`) at
+  the end pose's lightly damped modes, robust over the frequency uncertainty the user states
+  (``band``: the SI shaper over f (1 -+ band), :mod:`flexsim.shaping`): every bound holds on
+  the shaped trajectory the robot receives.
 
-The d2Q_A bound and the shaper kind per problem are the points of ``flexsim pareto``'s
-``elastic_shaped`` sweep that met the vibration target at the least time (:data:`SETTINGS`);
-the sweep shows how sensitive the residual is to them.
+:data:`DEFAULT_BAND` is the end-pose mode's frequency spread over the ranges of the
+known-payload mismatch spec (:func:`frequency_band`, measured by
+``python benchmarks/mode_band.py``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from flexsim.controllers.laws import make_controller
 from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.modes import Mode, closed_loop_modes
+from flexsim.params import RobotParams
 from flexsim.planners.problem import PlannerOptions
 from flexsim.reduced import ReducedModel
+from flexsim.sampling import Perturbation, apply_sample
 from flexsim.shaping import Shaper, make_shaper
 
 __all__ = [
+    "DEFAULT_BAND",
     "LIGHT_DAMPING",
     "MODE_AWARE_CASES",
+    "RAMP_PERIODS",
     "SETTINGS",
+    "ModeAwareRule",
     "Setting",
     "end_pose_modes",
+    "frequency_band",
     "mode_aware_options",
     "mode_shaper",
 ]
@@ -55,11 +70,42 @@ class Setting:
     shaper: str  # shaper kind (flexsim.shaping.SHAPERS) at the end pose's modes
 
 
-#: per problem
+#: the settings ``flexsim pareto`` swept on the paper's line (its ``elastic_shaped`` family),
+#: kept for that sweep; the mode-aware plans follow :class:`ModeAwareRule`
 SETTINGS = {
     "pctom": Setting(ddQ_A=2.5e4, shaper="zvd"),
     "ptptom": Setting(ddQ_A=2.0e4, shaper="ei"),
 }
+#: the frequency uncertainty of the end-pose modes the shaper covers by default (fraction)
+DEFAULT_BAND = 0.15
+#: dQ_A's ramp from 0 to its bound, in periods of the lowest lightly damped end-pose mode
+RAMP_PERIODS = 1.0
+
+
+@dataclass(frozen=True)
+class ModeAwareRule:
+    """How a mode-aware plan's d2Q_A bound and shaper follow from the end-pose modes."""
+
+    band: float = DEFAULT_BAND  # frequency uncertainty of the modes (fraction), SI shaper
+    ramp_periods: float = RAMP_PERIODS  # dQ_A ramps over this many periods of f_1
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.band, float | int) and 0 < self.band < 1):
+            raise ValueError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
+        if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
+            raise ValueError(f"ramp_periods must be in (0, 10], got {self.ramp_periods!r}")
+
+    def settings(self, model: ReducedModel, dQ_A_bound: np.ndarray) -> tuple[np.ndarray, Shaper]:
+        """(ddQ_A bound per axis [N m/s^2], shaper) at the model's end-pose modes."""
+        modes = end_pose_modes(model)
+        if not modes:
+            raise ValueError("the closed loop has no lightly damped mode at the end pose: no "
+                             "frequency to shape; give one with --shaper-freq")  # fmt: skip
+        f1 = min(m.frequency_hz for m in modes)
+        ddQ = np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods
+        shaper = make_shaper("si", [m.frequency_hz for m in modes],
+                             [m.damping_ratio for m in modes], band=self.band)  # fmt: skip
+        return ddQ, shaper
 
 
 def end_pose_modes(model: ReducedModel, *, controller: str = "ac") -> list[Mode]:
@@ -87,17 +133,57 @@ def mode_shaper(model: ReducedModel, kind: str) -> Shaper:
 
 
 def mode_aware_options(
-    model: ReducedModel, kind: str, base: PlannerOptions | None = None
+    model: ReducedModel,
+    kind: str,
+    base: PlannerOptions | None = None,
+    rule: ModeAwareRule | None = None,
 ) -> PlannerOptions:
-    """``base`` (default options) with the elastic bounds, the d2Q_A bound and the shaper of
-    the mode-aware plan of problem ``kind`` ("pctom" or "ptptom")."""
+    """``base`` (default options) with the elastic bounds, and the d2Q_A bound and shaper of
+    ``rule`` at the end-pose modes, for problem ``kind`` ("pctom" or "ptptom"; the rule is
+    the same for both). A d2Q_A bound in ``base.limits`` is kept."""
     if kind not in SETTINGS:
         raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(SETTINGS)}")
-    s = SETTINGS[kind]
     base = base or PlannerOptions()
-    return dataclasses.replace(
-        base,
-        elastic_limits=True,
-        limits={**base.limits, "ddQ_A": s.ddQ_A},
-        shaper=mode_shaper(model, s.shaper),
-    )
+    dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
+    ddQ, shaper = (rule or ModeAwareRule()).settings(model, dQ)
+    limits = {"ddQ_A": ddQ.tolist(), **base.limits}
+    return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper)
+
+
+def frequency_band(
+    model: ReducedModel,
+    spec: Sequence[Perturbation],
+    q_A: np.ndarray,
+    *,
+    controller: str = "ac",
+) -> dict[str, Any]:
+    """How far the lightly damped closed-loop modes at the pose q_A move over a mismatch
+    spec's ranges: for each parameter at its low and high end (the others nominal), the
+    largest relative shift of any of the nominal robot's lightly damped modes (matched to the
+    perturbed robot's nearest); ``band`` is their sum (the ranges' corners, to first order).
+    The controller is the nominal one throughout, as in the mismatch study."""
+    p = model.params
+    law = make_controller(controller, model)
+
+    def light(params: RobotParams, delay: float | None) -> list[Mode]:
+        robot = build_robot(params, MjcfOptions(timestep=float(p.sensors.control_cycle)))
+        modes = closed_loop_modes(robot, law, q_A, sensor_delay=delay)
+        return [m for m in modes if m.damping_ratio < LIGHT_DAMPING]
+
+    nominal = light(p, None)
+    if not nominal:
+        raise ValueError(f"no lightly damped closed-loop mode at q_A = {np.round(q_A, 4).tolist()}")
+    shifts: dict[str, float] = {}
+    for par in spec:
+        worst = 0.0
+        for end in (par.low, par.high):
+            perturbed, sim = apply_sample(p, [par], {par.name: end})
+            modes = light(perturbed, sim.get("sim.sensor_delay"))
+            if not modes:
+                continue
+            for m in nominal:
+                near = min(modes, key=lambda o: abs(o.frequency_hz - m.frequency_hz))
+                worst = max(worst, abs(near.frequency_hz / m.frequency_hz - 1.0))
+        shifts[par.name] = worst
+    return {"modes_hz": [m.frequency_hz for m in nominal], "shifts": shifts,
+            "band": float(sum(shifts.values()))}  # fmt: skip

@@ -12,13 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from flexsim.atomic import atomic_write_text
 
-__all__ = ["StudyTableError", "append_rows", "finalize", "read_rows"]
+__all__ = ["StudyTableError", "append_rows", "finalize", "finalize_by", "read_rows"]
 
 
 def _format(v: Any) -> str:
@@ -107,10 +107,17 @@ def append_rows(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence
 
 def finalize(path: Path, columns: Sequence[str], case_order: Sequence[str]) -> Path:
     """Rewrite the table sorted by (sample, case in ``case_order``), one row per key."""
-    seen: dict[tuple[int, int], dict[str, str]] = {}
+    return finalize_by(path, columns, lambda r: (int(r["sample"]), case_order.index(r["case"])))
+
+
+def finalize_by(
+    path: Path, columns: Sequence[str], key: Callable[[Mapping[str, str]], tuple[int, ...]]
+) -> Path:
+    """Rewrite the table sorted by ``key`` of each row, the first row of each key kept (a
+    resumed study may have appended a task twice)."""
+    seen: dict[tuple[int, ...], dict[str, str]] = {}
     for r in read_rows(path):
-        key = (int(r["sample"]), case_order.index(r["case"]))
-        seen.setdefault(key, r)
+        seen.setdefault(key(r), r)
     header = _lines([dict(zip(columns, columns, strict=True))], columns)
     body = _lines([seen[k] for k in sorted(seen)], columns)
     return atomic_write_text(path, header + body)

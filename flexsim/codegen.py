@@ -125,9 +125,16 @@ def _module_file(base: Path, name: str) -> Path | None:
 
 def _imported(path: Path, name: str) -> list[str]:
     """Dotted names a module's source imports (``from a import b`` gives a and a.b)."""
+    return list(_imports_of(path.read_text(), name, path.name == "__init__.py"))
+
+
+@functools.lru_cache(maxsize=1024)
+def _imports_of(source: str, name: str, is_package: bool) -> tuple[str, ...]:
+    # memoised on the source text itself: a cache key is asked for at every solve, and
+    # parsing the closure's ~60 files took 0.3-0.8 s each time
     out: list[str] = []
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    package = name if is_package else name.rpartition(".")[0]
+    for node in ast.walk(ast.parse(source, name)):
         if isinstance(node, ast.Import):
             out += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -137,7 +144,7 @@ def _imported(path: Path, name: str) -> list[str]:
                 mod = ".".join([*up, mod] if mod else up)
             out.append(mod)
             out += [f"{mod}.{a.name}" for a in node.names]
-    return out
+    return tuple(out)
 
 
 def source_digest(*modules: str, root: Path | None = None) -> str:
@@ -152,9 +159,10 @@ def source_digest(*modules: str, root: Path | None = None) -> str:
     return h.hexdigest()
 
 
+@functools.lru_cache(maxsize=1024)
 def code_fingerprint(source: str) -> str:
     """The code of a module's source, without comments, docstrings or layout (its syntax tree
-    with every docstring removed, dumped without positions)."""
+    with every docstring removed, dumped without positions; memoised on the text)."""
     tree = ast.parse(source)
     for node in ast.walk(tree):
         body = getattr(node, "body", None)

@@ -262,7 +262,7 @@ def closed_loop_modes(
     # nothing feeds its state back, they are not modes of the robot
     own = np.linalg.eigvals(Gx) if nf else np.zeros(0)
     robot_mode = np.array([np.min(np.abs(own - v), initial=np.inf) > 1e-4 * abs(v) for v in lam])
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # lam = 0: the delay line's poles
         s = np.log(lam.astype(complex)) / T
     fr = np.abs(s) / (2 * np.pi)
     keep = np.flatnonzero((s.imag > 0) & (fr > MIN_FREQUENCY_HZ) & np.isfinite(fr) & robot_mode)

@@ -254,6 +254,17 @@ class ReducedModel:
         other.__dict__["kinematics"] = self.kinematics
         return other
 
+    def with_path(self, start: ArrayLike, end: ArrayLike) -> ReducedModel:
+        """The same robot with another configured line (``path.start``, ``path.end``: what
+        the planners' cases and the end-pose modes read): a new model that shares every
+        compiled function (none depends on the path)."""
+        over = {"path.start": np.asarray(start, dtype=float).tolist(),
+                "path.end": np.asarray(end, dtype=float).tolist()}  # fmt: skip
+        other = dataclasses.replace(self, params=with_overrides(self.params, over),
+                                    _shared=self._shared)  # fmt: skip
+        other.__dict__["kinematics"] = self.kinematics
+        return other
+
     def _parametric(self, name: str, build: Callable[[], Any]) -> Any:
         if name not in self._shared:
             self._shared[name] = build()

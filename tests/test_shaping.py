@@ -7,7 +7,7 @@ import pytest
 import scipy.signal
 
 from flexsim.chain import ChainSpline
-from flexsim.shaping import ShapedChain, Shaper, make_shaper, residual_vibration
+from flexsim.shaping import ShapedChain, Shaper, insensitivity, make_shaper, residual_vibration
 
 
 def _residual_amplitude(f_hz: float, zeta: float, shaper: Shaper, *, t_move: float) -> float:
@@ -137,3 +137,53 @@ def test_shaped_chain_is_a_chain() -> None:
     np.testing.assert_allclose(y[4], direct, atol=1e-12)
     np.testing.assert_allclose(y[0, -1], spl.derivatives([1.0])[0, 0], atol=1e-12)
     np.testing.assert_allclose(y[1:4][:, [0, -1]], 0.0, atol=1e-9)
+
+
+def test_robust_shapers_closed_forms() -> None:
+    """ZVDD is ZVD convolved with ZV; EI2 and EI3 have the closed forms of Singhose, Seering and
+    Singer (1997) at V = 5 %, and their published insensitivities: the normalised widths of
+    the band with residual <= 5 % are 0.40 (EI), 0.72 (EI2), 0.96 (EI3); ZVDD 0.48."""
+    f = 10.0
+    np.testing.assert_allclose(make_shaper("zvdd", f).amplitudes, [1 / 8, 3 / 8, 3 / 8, 1 / 8])
+    zvdd_damped = make_shaper("zvdd", f, 0.08)
+    np.testing.assert_allclose(zvdd_damped.amplitudes,
+                               (make_shaper("zvd", f, 0.08) * make_shaper("zv", f, 0.08)).amplitudes)  # fmt: skip
+    V = 0.05
+    X = (V**2 * (np.sqrt(1 - V**2) + 1)) ** (1 / 3)
+    a1 = (3 * X**2 + 2 * X + 3 * V**2) / (16 * X)
+    np.testing.assert_allclose(make_shaper("ei2", f).amplitudes, [a1, 0.5 - a1, 0.5 - a1, a1])
+    b1, b2 = (1 + 3 * V + 2 * np.sqrt(2 * V * (V + 1))) / 16, (1 - V) / 4
+    np.testing.assert_allclose(make_shaper("ei3", f).amplitudes,
+                               [b1, b2, 1 - 2 * (b1 + b2), b2, b1])  # fmt: skip
+    for kind, width in (("ei", 0.40), ("ei2", 0.72), ("ei3", 0.96), ("zvdd", 0.48)):
+        s = make_shaper(kind, f)
+        assert 2 * insensitivity(s, f) == pytest.approx(width, abs=0.01), kind
+        band = np.linspace(1 - insensitivity(s, f), 1 + insensitivity(s, f), 401) * f
+        if kind != "zvdd":  # the humps reach the tolerance exactly
+            assert np.max(residual_vibration(s, band)) == pytest.approx(V, rel=1e-3)
+    # a shaped step on the oscillator leaves what the formula says (EI2 at 1.2 f)
+    s = make_shaper("ei2", f, 0.05)
+    unshaped = _residual_amplitude(12.0, 0.05, Shaper(np.ones(1), np.zeros(1)), t_move=1e-3)
+    ratio = _residual_amplitude(12.0, 0.05, s, t_move=1e-3) / unshaped
+    assert ratio == pytest.approx(residual_vibration(s, 12.0, 0.05)[0], abs=2e-3)
+
+
+@pytest.mark.parametrize("band", [0.1, 0.25, 0.4])
+def test_si_shaper_keeps_the_band_at_the_least_duration(band: float) -> None:
+    """The SI shaper keeps the residual within 5 % over f (1 -+ band) with the mode's damping,
+    and is no longer than the shortest closed-form shaper that does (one impulse fewer would
+    not: its linear program's optimum exceeds the tolerance)."""
+    f, zeta = 9.0, 0.06
+    s = make_shaper("si", f, zeta, band=band)
+    grid = f * np.linspace(1 - band, 1 + band, 401)
+    assert np.max(residual_vibration(s, grid, zeta)) <= 0.05
+    covering = [k for k in ("zvd", "ei", "zvdd", "ei2", "ei3")
+                if insensitivity(make_shaper(k, f, zeta), f, zeta) >= band]  # fmt: skip
+    shortest = min(make_shaper(k, f, zeta).duration for k in covering)
+    assert s.duration <= shortest + 1e-12
+    q, shifts = s.quantized(s.delays[1] / 3)  # planned in: the band survives quantization
+    assert q.band == band and shifts.tolist() == [3 * k for k in range(len(s.delays))]
+    with pytest.raises(ValueError, match="band must be a fraction"):
+        make_shaper("si", f, zeta, band=0.0)
+    with pytest.raises(ValueError, match="narrower band"):
+        make_shaper("si", f, zeta, band=0.95)

@@ -108,19 +108,20 @@ def test_workers_are_validated(tmp_path: Path) -> None:
             run_study(CONFIG, tmp_path, workers=bad)
 
 
+_run_sample = mismatch.run_sample
+
+
 def _die_on_sample(task: mismatch.SampleTask, trajectories: object) -> list[dict[str, object]]:
     """In a pool worker: sample 1 kills its worker; the others run."""
-    if mismatch._STARTED is not None:
-        mismatch._STARTED.put(task.index)
     if task.index == 1:
         os.kill(os.getpid(), signal.SIGKILL)
-    return mismatch.run_sample(task, trajectories)  # type: ignore[arg-type]
+    return _run_sample(task, trajectories)  # type: ignore[arg-type]
 
 
 def test_a_dead_worker_fails_its_sample_and_the_study_goes_on(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(mismatch, "_run_reported", _die_on_sample)
+    monkeypatch.setattr(mismatch, "run_sample", _die_on_sample)
     cfg = dataclasses.replace(CONFIG, samples=3)
     table = run_study(cfg, tmp_path, workers=2)
     rows = {int(r["sample"]): r for r in read_rows(table)}

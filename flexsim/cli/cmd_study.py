@@ -8,7 +8,7 @@ from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
 from flexsim.experiments.common import Context
 
-__all__ = ["experiment", "mismatch", "pareto", "reproduce"]
+__all__ = ["experiment", "mismatch", "pareto", "reproduce", "workspace"]
 
 
 def reproduce(args: argparse.Namespace, report: Reporter) -> int:
@@ -57,6 +57,24 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
               progress=report)  # fmt: skip
     write_report(config, folder, study_trajectories(config), compare=args.compare)
+    report(f"wrote {folder / 'summary.md'}")
+    print((folder / "summary.md").read_text())
+    return 0
+
+
+def workspace(args: argparse.Namespace, report: Reporter) -> int:
+    from flexsim.experiments.workspace import WorkspaceConfig, run_workspace
+    from flexsim.experiments.workspace_report import report as write_report
+
+    motions = args.motions if args.motions is not None else (3 if args.quick else 20)
+    grid = args.grid if args.grid is not None else (50 if args.quick else 200)
+    config = WorkspaceConfig(motions=motions, seed=args.seed, grid=grid,
+                             params_path=str(args.params) if args.params is not None else None)  # fmt: skip
+    security = _security(args)
+    folder = args.out / "workspace"
+    run_workspace(config, folder, workers=args.workers, scheduler=args.scheduler,
+                  security=security, progress=report)  # fmt: skip
+    write_report(config, folder)
     report(f"wrote {folder / 'summary.md'}")
     print((folder / "summary.md").read_text())
     return 0

@@ -515,6 +515,34 @@ def build_parser() -> argparse.ArgumentParser:
         help="output root; the study goes to OUT/mismatch (OUT/mismatch_adaptive with --adaptive)",
     )
 
+    ws = _cmd(
+        sub,
+        "workspace",
+        "cmd_study:workspace",
+        "random motions in the workspace, six plans each, one closed-loop run per plan "
+        "-> OUT/workspace",
+    )
+    ws.add_argument(
+        "--motions", type=int, default=None, help="number of motions (default 20, --quick 3)"
+    )
+    ws.add_argument("--seed", type=int, default=0, help="motion seed (default 0)")
+    ws.add_argument("--quick", action="store_true", help="3 motions, plans on N = 50 (default 200)")
+    ws.add_argument("--grid", type=int, default=None, help="planning grid N (default 200)")
+    wwhere = ws.add_mutually_exclusive_group()
+    wwhere.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: one per core)"
+    )
+    wwhere.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address, tls://host:8786 (with the three --tls options) or "
+        "tcp://host:8786 (unencrypted: whoever reaches the port runs code on the workers)",
+    )
+    ws.add_argument("--tls-ca-file", type=Path, default=None, help="CA certificate (tls://)")
+    ws.add_argument("--tls-cert", type=Path, default=None, help="this client's TLS certificate")
+    ws.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
+    _output(ws)
+
     exp = _cmd(
         sub,
         "experiment",
