@@ -28,9 +28,22 @@ from flexsim.workspace import sample_motions
 
 
 def _plan(problem: str, start: list[float], end: list[float], grid: int, out: str) -> float:
-    cmd = [sys.executable, "-m", "flexsim", "-q", "plan", problem, "--grid", str(grid),
-           "--start", ",".join(map(repr, start)), "--end", ",".join(map(repr, end)),
-           "--out", out]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "flexsim",
+        "-q",
+        "plan",
+        problem,
+        "--grid",
+        str(grid),
+        "--start",
+        ",".join(map(repr, start)),
+        "--end",
+        ",".join(map(repr, end)),
+        "--out",
+        out,
+    ]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True)
     return time.perf_counter() - t0
@@ -54,8 +67,9 @@ def main(repeats: int, grid: int) -> dict[str, object]:
             for r in range(repeats):
                 m = sample_motions(kin, 1, 1000 + r)[0]
                 times["paper_line"].append(_plan(problem, *paper, grid, out))
-                times["new_motion"].append(_plan(problem, m.start.tolist(), m.end.tolist(),
-                                                 grid, out))  # fmt: skip
+                times["new_motion"].append(
+                    _plan(problem, m.start.tolist(), m.end.tolist(), grid, out)
+                )
             med = {k: statistics.median(v) for k, v in times.items()}
             ratios = [n / c for n, c in zip(times["new_motion"], times["paper_line"], strict=True)]
             result[problem] = {

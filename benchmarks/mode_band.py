@@ -35,8 +35,13 @@ def main(motions: int, spec_path: Path) -> dict[str, object]:
         band = frequency_band(model, spec, model.kinematics.ik(end))
         poses.append({"pose": name, "tcp": list(map(float, end)), **band})
     bands = [p["band"] for p in poses]
-    return {"spec": str(spec_path), "poses": poses, "band_median": statistics.median(bands),
-            "band_max": max(bands), "default_band": DEFAULT_BAND}  # fmt: skip
+    return {
+        "spec": str(spec_path),
+        "poses": poses,
+        "band_median": statistics.median(bands),
+        "band_max": max(bands),
+        "default_band": DEFAULT_BAND,
+    }
 
 
 if __name__ == "__main__":

@@ -65,11 +65,28 @@ PROBLEMS = {"path": "pctom", "ptp": "ptptom"}
 CASES = ("elastic", "none", "mode_aware")
 #: the table's columns (one row per motion, problem and case)
 COLUMNS = (
-    "motion", "problem", "case", "t_e", "residual_vibration", "residual_low", "residual_high",
-    "residual_share_x", "residual_share_y", "residual_share_z", "stop_error",
-    "rms_tcp_acc_error", "max_sigma_b_ratio", "max_sigma_b_combined_ratio", "max_abs_Q_A",
-    "max_abs_dQ_A", "end_mode_hz", "end_mode_zeta", "iterations", "run", "error",
-)  # fmt: skip
+    "motion",
+    "problem",
+    "case",
+    "t_e",
+    "residual_vibration",
+    "residual_low",
+    "residual_high",
+    "residual_share_x",
+    "residual_share_y",
+    "residual_share_z",
+    "stop_error",
+    "rms_tcp_acc_error",
+    "max_sigma_b_ratio",
+    "max_sigma_b_combined_ratio",
+    "max_abs_Q_A",
+    "max_abs_dQ_A",
+    "end_mode_hz",
+    "end_mode_zeta",
+    "iterations",
+    "run",
+    "error",
+)
 #: the most motions a study may ask for (six plans and runs each: about 20 s a motion)
 MAX_MOTIONS = 10_000
 
@@ -98,16 +115,19 @@ class WorkspaceConfig:
         PlannerOptions(N=self.grid)  # the grid's own check
         SimOptions(settle=self.settle, hold=self.hold)
         if self.hold < RESIDUAL_WINDOW:
-            raise ValueError(f"hold must be >= the residual window {RESIDUAL_WINDOW} s, got "
-                             f"{self.hold}")  # fmt: skip
+            raise ValueError(
+                f"hold must be >= the residual window {RESIDUAL_WINDOW} s, got {self.hold}"
+            )
 
     def describe(self) -> dict[str, Any]:
         return asdict(self)
 
     def digest(self, params: RobotParams) -> str:
         """The config, the nominal parameters and the code that plans, runs and measures."""
-        blob = json.dumps({**self.describe(), "params": params.digest(),
-                           "code": source_digest(__name__)}, sort_keys=True)  # fmt: skip
+        blob = json.dumps(
+            {**self.describe(), "params": params.digest(), "code": source_digest(__name__)},
+            sort_keys=True,
+        )
         return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -165,19 +185,29 @@ def run_motion(task: MotionTask, shared: Any = None) -> list[dict[str, Any]]:
     for problem, kind in PROBLEMS.items():
         for case in CASES:
             row = _row(task, problem, case)
-            row.update(end_mode_hz=light.frequency_hz if light else math.nan,
-                       end_mode_zeta=light.damping_ratio if light else math.nan)  # fmt: skip
+            row.update(
+                end_mode_hz=light.frequency_hz if light else math.nan,
+                end_mode_zeta=light.damping_ratio if light else math.nan,
+            )
             try:
                 po = _plan_options(model, problem, case, task.config.grid)
                 name = f"{kind}_{'none' if case == 'none' else 'elastic'}"
                 label = f"{kind}_mode_aware" if case == "mode_aware" else name
                 traj, _ = cached_plan(model, name, po, label=label)
                 run = simulate(MjcfPlant(w.robot, record_qpos=False), law, traj, opts)
-                row.update(_metrics(run, w.params), iterations=traj.meta.get("iterations", 0),
-                           _run=run, error="")  # fmt: skip
+                row.update(
+                    _metrics(run, w.params),
+                    iterations=traj.meta.get("iterations", 0),
+                    _run=run,
+                    error="",
+                )
             except (SimulationUnstableError, ParameterError, ValueError, RuntimeError) as e:
-                row.update({c: math.nan for c in COLUMNS[3:-3]}, iterations=0, run="",
-                           error=f"{type(e).__name__}: {e}".replace("\n", " "))  # fmt: skip
+                row.update(
+                    {c: math.nan for c in COLUMNS[3:-3]},
+                    iterations=0,
+                    run="",
+                    error=f"{type(e).__name__}: {e}".replace("\n", " "),
+                )
             rows.append(row)
     return rows
 
@@ -187,18 +217,39 @@ def _metrics(run: RunLog, params: RobotParams) -> dict[str, float]:
     share = m["residual_axis_share"]
     return {
         "t_e": run.duration,
-        **{k: float(np.max(m[k])) for k in (
-            "residual_vibration", "residual_low", "residual_high", "stop_error",
-            "rms_tcp_acc_error", "max_sigma_b_ratio", "max_sigma_b_combined_ratio",
-            "max_abs_Q_A", "max_abs_dQ_A")},
-        "residual_share_x": share[0], "residual_share_y": share[1], "residual_share_z": share[2],
-    }  # fmt: skip
+        **{
+            k: float(np.max(m[k]))
+            for k in (
+                "residual_vibration",
+                "residual_low",
+                "residual_high",
+                "stop_error",
+                "rms_tcp_acc_error",
+                "max_sigma_b_ratio",
+                "max_sigma_b_combined_ratio",
+                "max_abs_Q_A",
+                "max_abs_dQ_A",
+            )
+        },
+        "residual_share_x": share[0],
+        "residual_share_y": share[1],
+        "residual_share_z": share[2],
+    }
 
 
 def _failed(task: MotionTask, why: str) -> list[dict[str, Any]]:
     """The rows of a motion whose worker died."""
-    return [{**_row(task, p, c), **{k: math.nan for k in COLUMNS[3:-3]}, "iterations": 0,
-             "run": "", "error": why} for p in PROBLEMS for c in CASES]  # fmt: skip
+    return [
+        {
+            **_row(task, p, c),
+            **{k: math.nan for k in COLUMNS[3:-3]},
+            "iterations": 0,
+            "run": "",
+            "error": why,
+        }
+        for p in PROBLEMS
+        for c in CASES
+    ]
 
 
 def _check_folder(config: WorkspaceConfig, folder: Path, params: RobotParams) -> None:
@@ -214,9 +265,11 @@ def _check_folder(config: WorkspaceConfig, folder: Path, params: RobotParams) ->
                 "use another --out or remove it"
             )
     elif table.exists() and table.stat().st_size > 0:
-        raise WorkspaceMismatchError(f"{table} has rows but {meta_path} is missing, so the "
-                                     "study they belong to is unknown; remove the folder or "
-                                     "use another --out")  # fmt: skip
+        raise WorkspaceMismatchError(
+            f"{table} has rows but {meta_path} is missing, so the "
+            "study they belong to is unknown; remove the folder or "
+            "use another --out"
+        )
     else:
         blob = {"digest": digest, "config": config.describe()}
         atomic_write_text(meta_path, json.dumps(blob, indent=1, default=list))
@@ -263,8 +316,15 @@ def run_workspace(
     runs = folder / "runs"
     runs.mkdir(exist_ok=True)
     with steps(progress, "workspace motions", len(tasks)) as advance:
-        for rows in execute(tasks, run_motion, None, _failed, workers=n_workers,
-                            scheduler=scheduler, security=security):  # fmt: skip
+        for rows in execute(
+            tasks,
+            run_motion,
+            None,
+            _failed,
+            workers=n_workers,
+            scheduler=scheduler,
+            security=security,
+        ):
             for row in rows:
                 run: RunLog | None = row.pop("_run", None)
                 if run is not None:
@@ -280,8 +340,11 @@ def run_workspace(
 def _finalize(table: Path, columns: list[str]) -> Path:
     """The table sorted by (motion, problem, case) in the study's order."""
     problems, cases = list(PROBLEMS), list(CASES)
-    return finalize_by(table, columns, lambda r: (
-        int(r["motion"]), problems.index(r["problem"]), cases.index(r["case"])))  # fmt: skip
+    return finalize_by(
+        table,
+        columns,
+        lambda r: (int(r["motion"]), problems.index(r["problem"]), cases.index(r["case"])),
+    )
 
 
 def _warm_up(w: _Worker, grid: int, say: Callable[[str], None]) -> None:
@@ -295,8 +358,9 @@ def _warm_up(w: _Worker, grid: int, say: Callable[[str], None]) -> None:
     kin = w.model.kinematics
     line = FlexPath.from_params(w.params)
     point_type_for(pctom_problem(line), w.model)
-    point_type_for(ptptom_problem(kin.ik(line.points(0.0)[0]), kin.ik(line.points(1.0)[0])),
-                   w.model)  # fmt: skip
+    point_type_for(
+        ptptom_problem(kin.ik(line.points(0.0)[0]), kin.ik(line.points(1.0)[0])), w.model
+    )
     from flexsim.controllers.laws import make_controller
 
     make_controller("ac", w.model).compiled_step_function  # noqa: B018 (compiles it)

@@ -112,8 +112,10 @@ def tcp_compliance(
 
     points: list[tuple[Any, Any, Any]] = []
     b = params.bodies
-    body_com = ((b.elbow_housing.mass, b.elbow_housing.com, 1, elbow),
-                (b.tip.mass, b.tip.com, 2, tcp))  # fmt: skip
+    body_com = (
+        (b.elbow_housing.mass, b.elbow_housing.com, 1, elbow),
+        (b.tip.mass, b.tip.com, 2, tcp),
+    )
     for m, com, frame, origin in body_com:
         p = origin + frames[frame] @ ca.DM(np.asarray(com, dtype=float))
         P = _in_plane(kin, p, q)

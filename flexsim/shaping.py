@@ -254,8 +254,13 @@ def insensitivity(shaper: Shaper, frequency_hz: float, zeta: float = 0.0,
     return float(frac[bad[0] - 1]) if bad.size and bad[0] > 0 else (0.0 if bad.size else 0.9)
 
 
-def make_shaper(kind: str, frequencies_hz: Sequence[float] | float = (),
-                damping: Sequence[float] | float = 0.0, *, band: float = 0.0) -> Shaper:  # fmt: skip
+def make_shaper(
+    kind: str,
+    frequencies_hz: Sequence[float] | float = (),
+    damping: Sequence[float] | float = 0.0,
+    *,
+    band: float = 0.0,
+) -> Shaper:
     """The ``kind`` shaper (:data:`SHAPERS`) for every frequency, multiplied together.
 
     Args:

@@ -51,8 +51,9 @@ class Region:
         for name in ("radius", "azimuth_deg", "height"):
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"region {name} must be (low, high) with low < high, got "
-                                 f"{(lo, hi)}")  # fmt: skip
+                raise ValueError(
+                    f"region {name} must be (low, high) with low < high, got {(lo, hi)}"
+                )
         if self.radius[0] <= 0:
             raise ValueError(f"region radius must be > 0, got {self.radius}")
         for name in ("min_length", "reach_margin", "min_axis_distance"):
@@ -81,8 +82,12 @@ class Motion:
         return float(np.linalg.norm(self.end - self.start))
 
     def describe(self) -> dict[str, object]:
-        return {"id": self.id, "start": self.start.tolist(), "end": self.end.tolist(),
-                "length": self.length}  # fmt: skip
+        return {
+            "id": self.id,
+            "start": self.start.tolist(),
+            "end": self.end.tolist(),
+            "length": self.length,
+        }
 
 
 def _draw_point(rng: np.random.Generator, region: Region, shoulder: FloatArray) -> FloatArray:
@@ -130,6 +135,8 @@ def sample_motions(
             out.append(Motion(len(out), np.round(a, 6), np.round(b, 6)))
             draws = 0
         elif draws >= MAX_DRAWS:
-            raise ValueError(f"no motion in {MAX_DRAWS} draws keeps the rules of the region "
-                             f"{region.describe()}; widen it or lower min_length")  # fmt: skip
+            raise ValueError(
+                f"no motion in {MAX_DRAWS} draws keeps the rules of the region "
+                f"{region.describe()}; widen it or lower min_length"
+            )
     return out

@@ -15,8 +15,16 @@ from flexsim.reduced import ReducedModel
 from flexsim.statics import static_residual
 
 #: poses (q_A2, q_A3) over the workspace: stretched, folded, raised, lowered
-POSES = [(-0.3, -0.7), (0.0, -1.5), (0.24, -2.4), (0.5, -1.0), (0.8, -1.8), (1.06, -0.4),
-         (1.33, -1.26), (0.3, -0.4)]  # fmt: skip
+POSES = [
+    (-0.3, -0.7),
+    (0.0, -1.5),
+    (0.24, -2.4),
+    (0.5, -1.0),
+    (0.8, -1.8),
+    (1.06, -0.4),
+    (1.33, -1.26),
+    (0.3, -0.4),
+]
 
 
 @pytest.fixture(scope="module")

@@ -146,8 +146,8 @@ def test_robust_shapers_closed_forms() -> None:
     f = 10.0
     np.testing.assert_allclose(make_shaper("zvdd", f).amplitudes, [1 / 8, 3 / 8, 3 / 8, 1 / 8])
     zvdd_damped = make_shaper("zvdd", f, 0.08)
-    np.testing.assert_allclose(zvdd_damped.amplitudes,
-                               (make_shaper("zvd", f, 0.08) * make_shaper("zv", f, 0.08)).amplitudes)  # fmt: skip
+    product = make_shaper("zvd", f, 0.08) * make_shaper("zv", f, 0.08)
+    np.testing.assert_allclose(zvdd_damped.amplitudes, product.amplitudes)
     V = 0.05
     X = (V**2 * (np.sqrt(1 - V**2) + 1)) ** (1 / 3)
     a1 = (3 * X**2 + 2 * X + 3 * V**2) / (16 * X)

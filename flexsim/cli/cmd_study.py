@@ -68,8 +68,8 @@ def workspace(args: argparse.Namespace, report: Reporter) -> int:
 
     motions = args.motions if args.motions is not None else (3 if args.quick else 20)
     grid = args.grid if args.grid is not None else (50 if args.quick else 200)
-    config = WorkspaceConfig(motions=motions, seed=args.seed, grid=grid,
-                             params_path=str(args.params) if args.params is not None else None)  # fmt: skip
+    params_path = str(args.params) if args.params is not None else None
+    config = WorkspaceConfig(motions=motions, seed=args.seed, grid=grid, params_path=params_path)
     security = _security(args)
     folder = args.out / "workspace"
     run_workspace(config, folder, workers=args.workers, scheduler=args.scheduler,
