@@ -32,6 +32,7 @@ from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
+from flexsim.experiments.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.experiments.study_exec import check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json
@@ -106,10 +107,10 @@ class StudyConfig:
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
             raise ValueError(f"seed must be an integer in [0, 2^63), got {self.seed}")
         if not self.cases:
-            raise ValueError(f"no cases given; valid: {', '.join(CASES)}")
-        bad = [c for c in self.cases if c not in CASES]
+            raise ValueError(f"no cases given; valid: {', '.join(STUDY_CASES)}")
+        bad = [c for c in self.cases if c not in STUDY_CASES]
         if bad:
-            raise ValueError(f"unknown case(s) {bad}; valid: {', '.join(CASES)}")
+            raise ValueError(f"unknown case(s) {bad}; valid: {', '.join(STUDY_CASES)}")
         twice = sorted({c for c in self.cases if self.cases.count(c) > 1})
         if twice:
             raise ValueError(f"case(s) {twice} given more than once")
@@ -134,6 +135,9 @@ class StudyConfig:
                            "code": source_digest(__name__)}, sort_keys=True)  # fmt: skip
         return hashlib.sha256(blob.encode()).hexdigest()
 
+
+#: the cases a study may run: the paper's four and the mode-aware plans
+STUDY_CASES = (*CASES, *MODE_AWARE_CASES)
 
 #: the table's own columns, which a spec parameter may not be named
 RESERVED_COLUMNS = frozenset({"sample", "case", "error", *METRICS, *ADAPTIVE_COLUMNS})
@@ -290,7 +294,16 @@ def study_trajectories(
     """The nominal plans of the study's cases (planned once, then from the cache)."""
     _, model = _nominal(config.params_path)
     opts = PlannerOptions(N=config.grid)
-    return {c: cached_case_trajectory(model, c, opts, progress=progress)[0] for c in config.cases}
+    out = {}
+    for c in config.cases:
+        if c in MODE_AWARE_CASES:
+            kind = c.split("_")[0]
+            ma = mode_aware_options(model, kind, opts)
+            out[c] = cached_case_trajectory(model, f"{kind}_elastic", ma, progress=progress,
+                                            label=c)[0]  # fmt: skip
+        else:
+            out[c] = cached_case_trajectory(model, c, opts, progress=progress)[0]
+    return out
 
 
 def run_study(

@@ -92,6 +92,13 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
             "without": float(np.mean(cols[n]["max_sigma_b_ratio"] > 1.0)),
         }
         robustness[kind] = entry
+    for kind in ("pctom", "ptptom"):
+        ma = f"{kind}_mode_aware"
+        if ma in cols:
+            robustness.setdefault(kind, {})["mode_aware"] = {
+                "residual_vibration_p95": stats[ma]["residual_vibration"].get("p95", math.nan),
+                "share_sigma_b_above_max": float(np.mean(cols[ma]["max_sigma_b_ratio"] > 1.0)),
+            }
     sensitivity: dict[str, dict[str, float]] = {}
     for m in ("residual_vibration", "max_sigma_b_ratio"):
         rho: dict[str, list[float]] = {p: [] for p in pnames}
@@ -174,6 +181,8 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         "| --- | --- | --- | --- | --- |",
     ]
     for kind, r in a["robustness"].items():
+        if "residual_vibration" not in r:
+            continue
         rv, sb, rms = r["residual_vibration"], r["max_sigma_b_ratio"], r["rms_tcp_acc_error"]
         sh = r["share_sigma_b_above_max"]
         lines.append(
@@ -181,6 +190,12 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
             f"{sb['p95_with']:.3f} / {sb['p95_without']:.3f} | {rms['p95_with']:.3f} / "
             f"{rms['p95_without']:.3f} | {100 * sh['with']:.0f} % / {100 * sh['without']:.0f} % |"
         )
+    ma = {k: r["mode_aware"] for k, r in a["robustness"].items() if "mode_aware" in r}
+    if ma:
+        lines += ["", "Mode-aware plans: 95th percentile of the residual vibration "
+                  + ", ".join(f"{k.upper()} {v['residual_vibration_p95']:.3f} m/s^2 "
+                              f"({100 * v['share_sigma_b_above_max']:.0f} % with sigma_b > "
+                              "sigma_max)" for k, v in ma.items()) + "."]  # fmt: skip
     lines += ["", "## Sensitivity (mean Spearman rank correlation over the cases)", ""]
     for m, s in a["sensitivity"].items():
         ranked = ", ".join(f"{p} {v:+.2f}" for p, v in s.items())
@@ -223,10 +238,11 @@ def compare_studies(folders: Sequence[Path]) -> dict[str, Any]:
         summ = read_json(Path(f) / "summary.json", "mismatch summary", ValueError)
         entry: dict[str, Any] = {"folder": str(f)}
         for kind, r in summ["analysis"]["robustness"].items():
-            entry[kind] = {
-                "residual_vibration_p95": r["residual_vibration"]["p95_with"],
-                "share_sigma_b_above_max": r["share_sigma_b_above_max"]["with"],
-            }
+            if "residual_vibration" in r:
+                entry[kind] = {
+                    "residual_vibration_p95": r["residual_vibration"]["p95_with"],
+                    "share_sigma_b_above_max": r["share_sigma_b_above_max"]["with"],
+                }
         entry["fell_back_share"] = summ["analysis"].get("fell_back_share")
         out[study_label(summ["config"])] = entry
     return out

@@ -32,7 +32,13 @@ import numpy as np
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.experiments.mode_aware import end_pose_modes, mode_aware_options
+from flexsim.experiments.mode_aware import (
+    DEFAULT_BAND,
+    RAMP_PERIODS,
+    ModeAwareRule,
+    end_pose_modes,
+    mode_aware_options,
+)
 from flexsim.experiments.study_exec import check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
 from flexsim.files import read_json
@@ -106,6 +112,9 @@ class WorkspaceConfig:
     hold: float = RESIDUAL_WINDOW + 0.1
     region: Region = field(default_factory=lambda: REGION)
     params_path: str | None = None
+    #: the mode-aware plans' rule (:class:`flexsim.experiments.mode_aware.ModeAwareRule`)
+    band: float = DEFAULT_BAND
+    ramp_periods: float = RAMP_PERIODS
 
     def __post_init__(self) -> None:
         if isinstance(self.motions, bool) or not 1 <= self.motions <= MAX_MOTIONS:
@@ -113,6 +122,7 @@ class WorkspaceConfig:
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
             raise ValueError(f"seed must be an integer in [0, 2^63), got {self.seed!r}")
         PlannerOptions(N=self.grid)  # the grid's own check
+        ModeAwareRule(self.band, self.ramp_periods)  # the rule's own check
         SimOptions(settle=self.settle, hold=self.hold)
         if self.hold < RESIDUAL_WINDOW:
             raise ValueError(
@@ -156,10 +166,14 @@ def _worker(params_path: str | None) -> _Worker:
     return _Worker(params, model, build_robot(params, MjcfOptions(timestep=EXPERIMENT_TIMESTEP)))
 
 
-def _plan_options(model: ReducedModel, problem: str, case: str, grid: int) -> PlannerOptions:
+def _plan_options(
+    model: ReducedModel, problem: str, case: str, config: WorkspaceConfig
+) -> PlannerOptions:
     kind = PROBLEMS[problem]
-    base = PlannerOptions(N=grid, elastic_limits=case != "none")
-    return mode_aware_options(model, kind, base) if case == "mode_aware" else base
+    base = PlannerOptions(N=config.grid, elastic_limits=case != "none")
+    if case != "mode_aware":
+        return base
+    return mode_aware_options(model, kind, base, ModeAwareRule(config.band, config.ramp_periods))
 
 
 def _row(task: MotionTask, problem: str, case: str) -> dict[str, Any]:
@@ -190,7 +204,7 @@ def run_motion(task: MotionTask, shared: Any = None) -> list[dict[str, Any]]:
                 end_mode_zeta=light.damping_ratio if light else math.nan,
             )
             try:
-                po = _plan_options(model, problem, case, task.config.grid)
+                po = _plan_options(model, problem, case, task.config)
                 name = f"{kind}_{'none' if case == 'none' else 'elastic'}"
                 label = f"{kind}_mode_aware" if case == "mode_aware" else name
                 traj, _ = cached_plan(model, name, po, label=label)

@@ -134,7 +134,7 @@ def analyse(runs: list[dict[str, Any]], n_motions: int) -> dict[str, Any]:
             for m in ok["mode_aware"]
             if by[problem, "mode_aware", m]["residual_vibration"] <= TARGET
         ]
-        entry["mode_aware"] = {
+        entry["mode_aware_summary"] = {
             "worse_than_elastic": worse,
             "within_target": len(within),
             "target": TARGET,
@@ -239,7 +239,7 @@ def _markdown(config: WorkspaceConfig, summary: dict[str, Any]) -> str:
         )
     lines += ["", "## Mode-aware plans", ""]
     for problem, kind in PROBLEMS.items():
-        m = a[problem]["mode_aware"]
+        m = a[problem]["mode_aware_summary"]
         worse = ", ".join(map(str, m["worse_than_elastic"])) or "none"
         lines.append(
             f"- {kind.upper()}: {m['within_target']} of {n} motions within "

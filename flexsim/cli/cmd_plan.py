@@ -120,6 +120,11 @@ def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:
 
     if args.shaper == "none":
         return None
+    band = args.shaper_band
+    if args.shaper == "si" and band is None:
+        from flexsim.experiments.mode_aware import DEFAULT_BAND
+
+        band = DEFAULT_BAND
     freqs = _floats(args.shaper_freq, "--shaper-freq")
     damping = _floats(args.shaper_damping, "--shaper-damping") or [0.0]
     if not freqs:
@@ -128,7 +133,8 @@ def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:
         modes = end_pose_modes(model)
         freqs = [m.frequency_hz for m in modes]
         damping = [m.damping_ratio for m in modes] if not args.shaper_damping else damping
-    return make_shaper(args.shaper, freqs, damping if len(damping) > 1 else damping[0])
+    return make_shaper(args.shaper, freqs, damping if len(damping) > 1 else damping[0],
+                       band=band or 0.0)  # fmt: skip
 
 
 def timeopt(args: argparse.Namespace, report: Reporter) -> int:
@@ -139,10 +145,14 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     opts = PlannerOptions(N=args.grid)  # checks N before any work
     params = plan_params(args)
     model = build_reduced_model(params)
+    if args.shaper_band is not None and not (args.mode_aware or args.shaper == "si"):
+        raise ValueError("--shaper-band is the band of --shaper si and of --mode-aware; give "
+                         "one of them")  # fmt: skip
     if args.mode_aware:
-        from flexsim.experiments.mode_aware import mode_aware_options
+        from flexsim.experiments.mode_aware import ModeAwareRule, mode_aware_options
 
-        opts = mode_aware_options(model, args.planner, opts)
+        rule = ModeAwareRule() if args.shaper_band is None else ModeAwareRule(band=args.shaper_band)
+        opts = mode_aware_options(model, args.planner, opts, rule)
     # explicit bounds and shaper replace the mode-aware plan's
     opts = dataclasses.replace(
         opts,

@@ -13,12 +13,20 @@ from flexsim.reduced import build_reduced_model
 __all__ = ["modes", "simulate"]
 
 SIMULATE_UNITS = {"realtime_factor": "1 (simulated / wall time)", "payload": "kg",
-                  "adaptation": "kg, m, s (per key's suffix)"}  # fmt: skip
+                  "adaptation": "kg, m, s (per key's suffix)",
+                  "residual_axis_share": "1 (x, y, z of the TCP sensor)"}  # fmt: skip
 
 
 def simulate(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.controllers.laws import make_controller
-    from flexsim.metrics import RESIDUAL_WINDOW, residual_vibration, rms_tcp_acc_error
+    from flexsim.metrics import (
+        RESIDUAL_WINDOW,
+        residual_axis_share,
+        residual_bands,
+        residual_vibration,
+        rms_tcp_acc_error,
+        stop_error,
+    )
     from flexsim.mjcf import MjcfOptions, build_robot
     from flexsim.rerun_log import check_viewer, record_runs
     from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions
@@ -75,6 +83,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
             params=params, spawn=args.spawn, connect=args.connect,
         )  # fmt: skip
     held = run.t[-1] - run.duration >= RESIDUAL_WINDOW - 1e-9
+    low, high = residual_bands(run) if held else (None, None)
     summary = {
         "controller": args.controller,
         "plant": args.plant,
@@ -82,6 +91,10 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         # the definitions of flexsim.metrics, as in every summary
         "rms_tcp_acc_error_m_s2": rms_tcp_acc_error(run),
         "residual_vibration_m_s2": residual_vibration(run) if held else None,
+        "residual_low_m_s2": low,
+        "residual_high_m_s2": high,
+        "residual_axis_share": residual_axis_share(run) if held else None,
+        "stop_error_m_s2": stop_error(run),
         "max_abs_u_motor_Nm": abs(run["u_motor"]).max(axis=0),
         "max_abs_Q_A_Nm": abs(run["Q_A_true"]).max(axis=0),
         "realtime_factor": run.meta["realtime_factor"],

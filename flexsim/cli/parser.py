@@ -15,7 +15,7 @@ __all__ = ["CONTROLLERS", "EXIT_CODES", "EXPERIMENTS", "SHAPERS", "build_parser"
 #: :data:`flexsim.controllers.laws.CONTROLLERS`
 CONTROLLERS = ("pd", "ac")
 #: :data:`flexsim.shaping.SHAPERS`
-SHAPERS = ("none", "zv", "zvd", "ei")
+SHAPERS = ("none", "zv", "zvd", "ei", "zvdd", "ei2", "ei3", "si")
 #: :data:`flexsim.experiments.registry.EXPERIMENTS`
 EXPERIMENTS = (
     "fig05",
@@ -307,10 +307,20 @@ def build_parser() -> argparse.ArgumentParser:
             help="their damping ratios (default 0; with the modal analysis its own)",
         )
         tp.add_argument(
+            "--shaper-band",
+            type=float,
+            default=None,
+            metavar="FRACTION",
+            help="the modes' frequency uncertainty the shaper covers (fraction, e.g. 0.15 "
+            "for +-15 %%): the SI shaper's band (--shaper si) and the mode-aware plan's "
+            "(default 0.15, the end-pose mode's spread over models/mismatch_known_payload.toml)",
+        )
+        tp.add_argument(
             "--mode-aware",
             action="store_true",
-            help="the mode-aware elastic plan (elastic bounds, a d2Q_A bound and an "
-            "EI/ZVD shaper at the end pose's lightly damped mode)",
+            help="the mode-aware elastic plan: the elastic bounds, a d2Q_A bound that ramps "
+            "dQ_A over one period of the end pose's lowest lightly damped closed-loop mode and "
+            "an SI shaper over --shaper-band at those modes",
         )
     tab = _cmd(plans, "table", "cmd_plan:table", "the four cases against the paper's minimum times")
     tab.add_argument("--grid", type=int, default=200, help="control intervals N (default 200)")
@@ -483,7 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--cases",
         default=None,
         help="comma-separated subset of pctom_elastic,pctom_none,ptptom_elastic,"
-        "ptptom_none (default all)",
+        "ptptom_none,pctom_mode_aware,ptptom_mode_aware (default: the first four)",
     )
     mm.add_argument(
         "--tls-ca-file",
