@@ -3,7 +3,7 @@
 For PCTOM and PTPTOM at N = 200, in the same process and interleaved (``--repeats`` times each):
 the paper's elastic plan (the baseline), the elastic plan with the mode-aware d2Q_A bound only,
 and the mode-aware plan (that bound and the shaper planned in,
-:mod:`flexsim.experiments.mode_aware`), cold each time (no warm start, the compiled libraries
+:mod:`flexsim.mode_aware`), cold each time (no warm start, the compiled libraries
 cached), and the mode-aware plan warm started from its own solution with a 1 N m tighter |Q_A|
 bound. The end pose's modes are
 computed once, outside the timing. Prints JSON: per problem and variant the median, min and max
@@ -20,7 +20,7 @@ import json
 import statistics
 import time
 
-from flexsim.experiments.mode_aware import SETTINGS, mode_aware_options
+from flexsim.mode_aware import SETTINGS, mode_aware_options
 from flexsim.params import load_params
 from flexsim.planners.cases import plan_case
 from flexsim.planners.problem import PlannerOptions

@@ -1,12 +1,12 @@
 """Measurement: how far the lightly damped end-pose modes move over a mismatch spec's ranges.
 
 For the paper's end pose and the end poses of the first ``--motions`` workspace motions (seed
-0), :func:`flexsim.experiments.mode_aware.frequency_band` perturbs each parameter of the spec
+0), :func:`flexsim.mode_aware.frequency_band` perturbs each parameter of the spec
 (default ``models/mismatch_known_payload.toml``: what is uncertain when the payload is known)
 to its low and high end and reads the closed-loop modes (AC, nominal controller) of the
 perturbed MJCF robot. Prints JSON: per pose the modes, each parameter's largest relative shift
 and their sum (the band), and the median and largest band: the default shaper band
-(``flexsim.experiments.mode_aware.DEFAULT_BAND``) comes from here.
+(``flexsim.mode_aware.DEFAULT_BAND``) comes from here.
 Run: ``python benchmarks/mode_band.py [--motions 6] [--spec FILE]``.
 """
 
@@ -17,7 +17,7 @@ import json
 import statistics
 from pathlib import Path
 
-from flexsim.experiments.mode_aware import DEFAULT_BAND, frequency_band
+from flexsim.mode_aware import DEFAULT_BAND, frequency_band
 from flexsim.params import load_params, models_dir
 from flexsim.reduced import build_reduced_model
 from flexsim.sampling import load_spec

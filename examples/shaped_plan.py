@@ -22,7 +22,7 @@ from flexsim import (
     simulate,
 )
 from flexsim.controllers import make_controller
-from flexsim.experiments.mode_aware import end_pose_modes
+from flexsim.mode_aware import end_pose_modes
 from flexsim.planners import PlannerOptions, plan_case
 
 

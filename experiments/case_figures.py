@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from flexsim.experiments.common import Context, figure_layout, save_figure
-from flexsim.experiments.mode_aware import MODE_AWARE_CASES
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.metrics import case_metrics, dQ_A_true, sigma_b_combined, sigma_b_est
 from flexsim.planners.cases import Case
 from flexsim.runlog import RunLog

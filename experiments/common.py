@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from flexsim.atomic import atomic_write, atomic_write_text, jsonable
 from flexsim.controllers.laws import ControlLaw, make_controller
-from flexsim.experiments.mode_aware import MODE_AWARE_CASES, mode_aware_options
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.metrics import RESIDUAL_WINDOW
 from flexsim.mjcf import MjcfOptions, Robot, build_robot
 from flexsim.params import RobotParams, load_params

@@ -1,6 +1,6 @@
 """Figure 8, mode-aware: accelerations at the third joint (2a1) and at the TCP (3a2) against
 the desired ones, PTPTOM with the paper's bounds, a d2Q_A bound and an input shaper planned in
-(:mod:`flexsim.experiments.mode_aware`).
+(:mod:`flexsim.mode_aware`).
 
 The planned trajectory run with AC on the MJCF robot; see :mod:`flexsim.experiments.case_figures`.
 """

@@ -1,5 +1,5 @@
 """Figure 14, mode-aware: Q_A and dQ_A (desired, estimated, true), PCTOM with the paper's
-bounds, a d2Q_A bound and an input shaper planned in (:mod:`flexsim.experiments.mode_aware`).
+bounds, a d2Q_A bound and an input shaper planned in (:mod:`flexsim.mode_aware`).
 
 The planned trajectory run with AC on the MJCF robot; see :mod:`flexsim.experiments.case_figures`.
 """

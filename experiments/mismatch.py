@@ -32,7 +32,7 @@ from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.experiments.mode_aware import MODE_AWARE_CASES, mode_aware_options
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.experiments.study_exec import check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json

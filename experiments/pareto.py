@@ -12,7 +12,7 @@ Families (``problem`` "path": along the line of eq. 32; "ptp": between its end p
 * ``elastic_ddQ``: the elastic bounds and a bound on d2Q_A/dt2 (:data:`DDQ_BOUNDS`), no shaper;
 * ``elastic_shaped``: the elastic bounds with the shaper planned in
   (:func:`flexsim.planners.stages.solve_shaped`), without and with a d2Q_A bound; the
-  mode-aware plans (:mod:`flexsim.experiments.mode_aware`) are two of these points;
+  mode-aware plans (:mod:`flexsim.mode_aware`) are two of these points;
 * ``polynomial`` (path only): the degree-9 rest-to-rest reference at multiples of the shortest
   duration that keeps the paper's bounds;
 * ``jerk_limited`` (ptp only): Ruckig with the paper's speed and jerk bounds, acceleration
@@ -42,7 +42,7 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.experiments.common import Context, save_figure
-from flexsim.experiments.mode_aware import SETTINGS, mode_shaper
+from flexsim.mode_aware import SETTINGS, mode_shaper
 from flexsim.metrics import case_metrics
 from flexsim.planners.bounds import dense_check, minimal_polynomial_duration, plan_limits
 from flexsim.planners.cases import cached_plan

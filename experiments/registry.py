@@ -26,7 +26,7 @@ MODULES = (
     "fig16_bending_stress_none",
     "fig17_bending_stress_elastic",
 )
-#: the mode-aware plans' figures of the kind of figs. 8-15 (:mod:`flexsim.experiments.mode_aware`)
+#: the mode-aware plans' figures of the kind of figs. 8-15 (:mod:`flexsim.mode_aware`)
 MODE_AWARE_MODULES = (
     "fig08ma_ptptom_acc_mode_aware",
     "fig10ma_pctom_acc_mode_aware",

@@ -19,7 +19,7 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.experiments.common import Context
-from flexsim.experiments.mode_aware import MODE_AWARE_CASES
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES, run_experiment
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
 from flexsim.planners.cases import CASES, PAPER
@@ -279,7 +279,7 @@ def _markdown(summary: dict[str, Any]) -> str:
     if summary.get("mode_aware"):
         lines += [
             "",
-            "## Mode-aware plans (beyond the paper: `flexsim.experiments.mode_aware`)",
+            "## Mode-aware plans (beyond the paper: `flexsim.mode_aware`)",
             "",
         ]
         for cl in summary["mode_aware"]:

@@ -5,7 +5,7 @@ documented region of the workspace), each problem (``path``: PCTOM along the lin
 ``ptp``: PTPTOM between its ends, eq. 31) is planned in each case (``elastic``: the paper's
 Q_A / dQ_A bounds; ``none``: without them; ``mode_aware``: the elastic bounds, a d2Q_A bound
 and an input shaper planned in at the motion's end-pose modes,
-:mod:`flexsim.experiments.mode_aware`) on the nominal reduced model, and each plan is run once
+:mod:`flexsim.mode_aware`) on the nominal reduced model, and each plan is run once
 in closed loop (AC) on the nominal MJCF robot: six rows per motion in ``table.csv``, the run
 logs in ``runs/``.
 
@@ -32,7 +32,7 @@ import numpy as np
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.experiments.mode_aware import (
+from flexsim.mode_aware import (
     DEFAULT_BAND,
     RAMP_PERIODS,
     ModeAwareRule,
@@ -112,7 +112,7 @@ class WorkspaceConfig:
     hold: float = RESIDUAL_WINDOW + 0.1
     region: Region = field(default_factory=lambda: REGION)
     params_path: str | None = None
-    #: the mode-aware plans' rule (:class:`flexsim.experiments.mode_aware.ModeAwareRule`)
+    #: the mode-aware plans' rule (:class:`flexsim.mode_aware.ModeAwareRule`)
     band: float = DEFAULT_BAND
     ramp_periods: float = RAMP_PERIODS
 

@@ -9,13 +9,21 @@ into the settle phase, it
 2. re-times the nominal plan for the identified model so every bound it was planned with holds,
    the elastic ones with a margin that grows with the payload change
    (:mod:`flexsim.planners.rescale`; a warm-started re-solve takes seconds, see
-   docs/adaptive.md);
+   docs/adaptive.md); a mode-aware plan, whose shaper re-timing would detune, is planned again
+   instead, by the rule it was made with (its meta's ``origin``), at the identified model's
+   end-pose modes (:mod:`flexsim.mode_aware`), re-timed only if that re-plan fails;
 3. re-arms the controller: the identified model's feed-forward (eqs. 15-16), its lumped masses
    for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
 
 Every step runs on the payload-parametric compiled code of the nominal model
 (:meth:`flexsim.reduced.ReducedModel.with_payload`). A failed step (an unidentifiable payload,
 no feasible re-timing) gives no controller: the nominal plan runs and the record says why.
+
+The adaptation's time is modelled, not measured (``AdaptOptions.latency``, default the budget):
+the new references take effect that long after the call whatever the machine, so the same
+inputs give the same run anywhere. The measured compute time is recorded beside it, and a run
+whose compute time exceeds the latency says so (``late_s``): a real robot would wait that much
+longer at rest before the motion, which changes nothing of the motion itself.
 """
 
 from __future__ import annotations
@@ -32,12 +40,19 @@ from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
-from flexsim.planners.problem import InfeasibleProblemError
+from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
 from flexsim.planners.rescale import check_retimable, retime
+from flexsim.reduced import ReducedModel
 from flexsim.sim import Adaptation
 from flexsim.trajectory import Trajectory
 
-__all__ = ["ADAPTIVE_SETTLE", "AdaptOptions", "PayloadAdapter"]
+__all__ = [
+    "ADAPTIVE_SETTLE",
+    "AdaptOptions",
+    "PayloadAdapter",
+    "check_replannable",
+    "replan_mode_aware",
+]
 
 #: the settle phase of an adaptive run [s]: the default options' window, budget and blend, and
 #: 0.1 s for the arm to come to rest on the new references before the motion
@@ -53,7 +68,9 @@ class AdaptOptions:
     0.1 s for the arm to settle before the motion starts at 0."""
 
     window: float = 0.1  # of the settle phase the identification uses, from its start
-    budget: float = 0.25  # wall time the adaptation may take
+    budget: float = 0.25  # the time the adaptation may take (identify, replan, re-arm)
+    #: the modelled time from the call to the new references (default: the budget)
+    latency: float | None = None
     blend: float = 0.15  # from the nominal references and parameters to the new ones
     max_stretch: float = 4.0  # the longest re-timed plan, x the nominal duration
     identify_offset: bool = True  # try the centre-of-mass offset too (else the file's)
@@ -70,6 +87,8 @@ class AdaptOptions:
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"adaptation {k} must be a finite time > 0 s, got {v}")
+        if self.latency is not None and not (math.isfinite(self.latency) and self.latency > 0):
+            raise ValueError(f"adaptation latency must be a finite time > 0 s, got {self.latency}")
         if not (math.isfinite(self.max_stretch) and self.max_stretch >= 1):
             raise ValueError(f"max_stretch must be >= 1, got {self.max_stretch}")
         if not (self.elastic_margin_per_kg >= 0 and 0 <= self.elastic_margin_max < 0.5):
@@ -79,9 +98,14 @@ class AdaptOptions:
             )
 
     @property
+    def modelled_latency(self) -> float:
+        """When the new references take effect, after the call [s]."""
+        return self.budget if self.latency is None else self.latency
+
+    @property
     def settle_needed(self) -> float:
         """The shortest settle phase these options fit in [s]."""
-        return self.window + self.budget + self.blend + 0.004
+        return self.window + self.modelled_latency + self.blend + 0.004
 
 
 class PayloadAdapter:
@@ -96,7 +120,11 @@ class PayloadAdapter:
         # what the call evaluates is built here (the static torques' library, the path's chain
         # rule), so the call in the settle phase builds no more than the identification's
         # small regressors
-        check_retimable(trajectory)
+        self.replans = bool(trajectory.meta.get("shaper"))
+        if self.replans:
+            check_replannable(trajectory)
+        else:
+            check_retimable(trajectory)
         law.model.static_torque(trajectory.q_A[:1])
         if trajectory.chain is not None:
             trajectory.chain.flat_output(trajectory.t[:1], law.model.kinematics)
@@ -108,6 +136,10 @@ class PayloadAdapter:
     @property
     def budget(self) -> float:
         return self.options.budget
+
+    @property
+    def latency(self) -> float:
+        return self.options.modelled_latency
 
     @property
     def max_stretch(self) -> float:
@@ -122,7 +154,9 @@ class PayloadAdapter:
     ) -> Adaptation:
         nominal = self.law.model
         t0 = time.perf_counter()
-        record: dict[str, Any] = {"replan": "re-timed plan (flexsim.planners.rescale)"}
+        how = ("planned again by its mode-aware rule (flexsim.mode_aware)" if self.replans
+               else "re-timed plan (flexsim.planners.rescale)")  # fmt: skip
+        record: dict[str, Any] = {"replan": how}
         try:
             tol = 0.01 if self.options.identify_offset else 0.0
             est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)
@@ -144,24 +178,41 @@ class PayloadAdapter:
         o = self.options
         change = abs(min(est.mass, rated) - float(nominal.params.payload_mass))
         wanted = min(o.elastic_margin_max, o.elastic_margin_per_kg * change)
-        for margin in dict.fromkeys((wanted, 0.0)):
+        new: Trajectory | None = None
+        if self.replans:
+            for margin in dict.fromkeys((wanted, 0.0)):
+                try:
+                    new = replan_mode_aware(model, self.trajectory, elastic_margin=margin)
+                    record.update(elastic_margin=margin, t_e_replanned=new.duration)
+                    break
+                except (InfeasibleProblemError, PlanningError, ValueError) as e:
+                    record["reason"] = f"re-plan failed: {e}"
+        for margin in dict.fromkeys((wanted, 0.0)) if new is None else ():
             try:
                 plan = retime(model, self.trajectory, max_stretch=o.max_stretch,
-                              elastic_margin=margin)  # fmt: skip
+                              elastic_margin=margin, allow_shaped=self.replans)  # fmt: skip
                 record["elastic_margin"] = margin
+                if self.replans:  # the safe fallback: the shaper detuned by the stretch
+                    record["replan"] = "re-timed plan (the mode-aware re-plan failed)"
                 break
             except InfeasibleProblemError as e:
                 record["reason"] = str(e)
             except ValueError as e:
                 record["reason"] = str(e)
                 break
-        if plan is None:
+        if plan is None and new is None:
             record["replan_s"] = time.perf_counter() - t1
             return Adaptation(None, None, record)
         record.pop("reason", None)
         t2 = time.perf_counter()
-        record.update(replan_s=t2 - t1, stretch=plan.stretch, bounds_lifted=plan.lifted,
-                      worst_bound_pct=plan.worst_pct)  # fmt: skip
+        record["replan_s"] = t2 - t1
+        if plan is not None:
+            record.update(stretch=plan.stretch, bounds_lifted=plan.lifted,
+                          worst_bound_pct=plan.worst_pct)  # fmt: skip
+            new = plan.trajectory
+        else:
+            assert new is not None
+            record["stretch"] = new.duration / self.trajectory.duration
         base = self.law
         gains = design_gains(model)
         if base.name == "pd":
@@ -172,4 +223,57 @@ class PayloadAdapter:
                          torque_reference=base.torque_reference,
                          info={**base.info, "adapted_payload_kg": est.mass})  # fmt: skip
         record["rearm_s"] = time.perf_counter() - t2
-        return Adaptation(law, plan.trajectory, record)
+        return Adaptation(law, new, record)
+
+
+def check_replannable(trajectory: Trajectory) -> None:
+    """Raise ValueError unless ``trajectory`` is a mode-aware plan :func:`replan_mode_aware`
+    can plan again (its meta records the rule: ``origin.mode_aware``)."""
+    origin = trajectory.meta.get("origin", {}).get("mode_aware")
+    if origin is None:
+        raise ValueError("a shaped plan can be adapted only when planned by the mode-aware rule "
+                         "(flexsim plan --mode-aware): its meta must hold origin.mode_aware; a "
+                         "shaper of your own would be detuned by re-timing")  # fmt: skip
+    if trajectory.meta.get("kind") == "pctom" and (
+        trajectory.chain is None or trajectory.chain.line is None
+    ):
+        raise ValueError("a mode-aware PCTOM plan is planned again along its line: the file "
+                         "must keep its chain (chain_line)")  # fmt: skip
+
+
+def replan_mode_aware(
+    model: ReducedModel, trajectory: Trajectory, *, elastic_margin: float = 0.0
+) -> Trajectory:
+    """The mode-aware plan of ``trajectory``'s motion planned again on ``model`` (an identified
+    one): the same rule (band, ramp), grid and bounds, the elastic ones tightened by
+    ``elastic_margin``, the shaper and d2Q_A bound at ``model``'s end-pose modes.
+
+    Raises:
+        ValueError: a trajectory without its rule (:func:`check_replannable`).
+        PlanningError, InfeasibleProblemError: the planner's."""
+    from flexsim.mode_aware import ModeAwareRule, mode_aware_options
+    from flexsim.path import Path
+    from flexsim.planners.pctom import plan_pctom
+    from flexsim.planners.ptptom import plan_ptptom
+
+    check_replannable(trajectory)
+    meta = trajectory.meta
+    origin = meta["origin"]["mode_aware"]
+    limits = {k: np.asarray(v, dtype=float) for k, v in origin.get("limits", {}).items()}
+    for name in ("Q_A", "dQ_A"):
+        bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
+        limits[name] = bound * (1.0 - elastic_margin)
+    base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()})
+    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]))
+    kin = model.kinematics
+    if meta["kind"] == "pctom":
+        assert trajectory.chain is not None and trajectory.chain.line is not None
+        a, b = trajectory.chain.line
+        here = model.with_path(a, b)
+        opts = mode_aware_options(here, "pctom", base, rule)
+        return plan_pctom(here, Path.line(a, b, kin), opts).trajectory
+    q0, q1 = trajectory.q_A[0], trajectory.q_A[-1]
+    _, (a, b) = kin.fk(np.stack([q0, q1]))
+    here = model.with_path(a, b)
+    opts = mode_aware_options(here, "ptptom", base, rule)
+    return plan_ptptom(here, q0, q1, opts).trajectory

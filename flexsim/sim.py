@@ -514,8 +514,13 @@ class Adapter(Protocol):
 
     @property
     def budget(self) -> float:
-        """Wall-clock seconds it may take; the re-armed controller takes over that long after
-        the call (as a controller running in real time would), else the nominal one runs."""
+        """Seconds it may take (what a real-time controller would allow it)."""
+        ...
+
+    @property
+    def latency(self) -> float:
+        """Seconds (simulated) from the call to the new references: the modelled compute time,
+        so the run does not depend on the machine; the measured one is recorded beside it."""
         ...
 
     @property
@@ -547,14 +552,16 @@ def simulate(
 
     With an ``adapter`` the loop stops ``adapter.window`` seconds into the settle phase and
     hands it the samples the controller has received (with their noise) and the commands it
-    gave; if it returns a controller and trajectory within ``adapter.budget`` seconds of wall
-    time (including their reference rows), those take over ``budget`` seconds (simulated)
-    later, blended in over ``adapter.blend`` seconds, all before the motion starts. The
-    compiled step is the nominal controller's: the new one enters through its runtime
-    parameters (gains, lumped masses) and reference rows. Otherwise the nominal ones run and
-    the record says why (``fell_back``). Whether it was late depends on the machine; every
-    other step is deterministic. An adapted run's log is the adapted one's: its duration, and
-    the desired signals of the adapted trajectory and model throughout.
+    gave; if it returns a controller and trajectory, those take over ``adapter.latency``
+    seconds (simulated) later, blended in over ``adapter.blend`` seconds, all before the
+    motion starts. The compiled step is the nominal controller's: the new one enters through
+    its runtime parameters (gains, lumped masses) and reference rows. If it returns none (a
+    failed identification or re-plan) the nominal ones run and the record says why
+    (``fell_back``). The run is deterministic: the wall time the adaptation took (with the
+    reference rows) is recorded (``total_s``), and where it exceeds the modelled latency by
+    ``late_s``, a real robot would wait that much longer at rest before the motion. An adapted
+    run's log is the adapted one's: its duration, and the desired signals of the adapted
+    trajectory and model throughout.
 
     Raises:
         ValueError: a trajectory that does not start and end at rest, or a bad option.
@@ -571,11 +578,11 @@ def simulate(
     k_id = k_switch = k_blended = 0
     if adapter is not None:
         k_id = round(adapter.window / T)
-        k_switch = k_id + math.ceil(adapter.budget / T - 1e-9)
+        k_switch = k_id + math.ceil(adapter.latency / T - 1e-9)
         k_blended = k_switch + round(adapter.blend / T)
         if k_id <= d or k_blended >= n_settle:
             raise ValueError(f"the adaptation needs a settle phase longer than its window, "
-                             f"budget and blend ({adapter.window:g} + {adapter.budget:g} + "
+                             f"latency and blend ({adapter.window:g} + {adapter.latency:g} + "
                              f"{adapter.blend:g} s), got {n_settle * T:g} s")  # fmt: skip
         n = n_settle + math.ceil(trajectory.duration * adapter.max_stretch / T) + 1 + n_hold
     check_memory(n, plant, f"{n * T:.4g} s of simulation")
@@ -650,13 +657,14 @@ def simulate(
             new_rows = _references(res.law, res.trajectory, t[:n_new], opt, d, T)
             adaptation["references_s"] = time.perf_counter() - ref0
         total = time.perf_counter() - call  # as a real-time controller would spend it
-        adaptation["total_s"] = total
-        late = total > adapter.budget
-        if new_rows is None or late:
+        adaptation.update(total_s=total, latency_s=adapter.latency, budget_s=adapter.budget)
+        if total > adapter.latency:
+            adaptation["late_s"] = total - adapter.latency
+            log.warning("the adaptation took %.3f s, %.3f s more than its modelled latency of "
+                        "%g s: a real robot would wait that much longer before the motion",
+                        total, total - adapter.latency, adapter.latency)  # fmt: skip
+        if new_rows is None:
             adaptation.update(fell_back=True, t_e_adapted=trajectory.duration)
-            if late:
-                adaptation["reason"] = (f"the adaptation took {total:.3f} s, more than its "
-                                        f"{adapter.budget:g} s budget")  # fmt: skip
         else:
             assert res.law is not None and res.trajectory is not None
             used, trajectory = res.law, res.trajectory

@@ -158,6 +158,9 @@ class PlannerOptions:
             (:mod:`flexsim.shaping`): every bound holds on the shaped trajectory; see
             :func:`solve_shaped`. None: no shaping.
         ipopt: further IPOPT options (override the defaults).
+        origin: how these options were made (e.g. the mode-aware rule and its arguments),
+            recorded in the plan's meta (``origin``) so the plan can be made again for another
+            model (the adaptive run re-plans a mode-aware plan from it).
     """
 
     N: int = 200
@@ -170,6 +173,7 @@ class PlannerOptions:
     limits: Mapping[str, Any] = field(default_factory=dict)
     shaper: Shaper | None = None
     ipopt: Mapping[str, Any] = field(default_factory=dict)
+    origin: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "limits", check_limits(self.limits))

@@ -93,13 +93,14 @@ def retimed_trajectory(model: ReducedModel, trajectory: Trajectory, lam: float) 
     return Trajectory(**{**out.arrays(), "t": out.t + t0}, meta=out.meta, chain=src.chain)
 
 
-def check_retimable(trajectory: Trajectory) -> None:
-    """Raise ValueError unless ``trajectory`` is a plan :func:`retime` can re-time."""
+def check_retimable(trajectory: Trajectory, *, allow_shaped: bool = False) -> None:
+    """Raise ValueError unless ``trajectory`` is a plan :func:`retime` can re-time (a shaped
+    plan only with ``allow_shaped``: re-timed, its bounds hold, its shaper is detuned)."""
     meta = trajectory.meta
     if "limits" not in meta or "elastic_limits" not in meta:
         raise ValueError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
                          "holds no 'limits' / 'elastic_limits'")  # fmt: skip
-    if meta.get("shaper"):
+    if meta.get("shaper") and not allow_shaped:
         raise ValueError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
                          "to the mode's period, which re-timing would stretch")  # fmt: skip
 
@@ -110,6 +111,7 @@ def retime(
     *,
     max_stretch: float = 4.0,
     elastic_margin: float = 0.0,
+    allow_shaped: bool = False,
 ) -> Retimed:
     """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
     with (its ``meta``: ``limits``, ``elastic_limits``) on ``model`` (the identified one):
@@ -121,7 +123,7 @@ def retime(
         ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
         InfeasibleProblemError: no lambda up to ``max_stretch`` meets the bounds (names them).
     """
-    check_retimable(trajectory)
+    check_retimable(trajectory, allow_shaped=allow_shaped)
     meta = trajectory.meta
     if not (math.isfinite(max_stretch) and max_stretch >= 1):
         raise ValueError(f"max_stretch must be a finite number >= 1, got {max_stretch}")

@@ -101,6 +101,7 @@ def make_result(
         "regularization": options.regularization,
         "limits": {n: np.asarray(limits[n]).tolist() for n in names},
         "shaper": info.shaper,
+        **({"origin": dict(options.origin)} if options.origin else {}),
     }  # fmt: skip
     traj = sample_trajectory(model, SplineSource(spline, problem, meta), dt=dt)
     violations = dense_check(model, traj.z, names, limits)

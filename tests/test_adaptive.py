@@ -140,18 +140,42 @@ def test_retime_meets_the_plans_bounds_for_a_heavier_payload(
         retime(model, Trajectory(**plan.arrays(), meta={**plan.meta, "shaper": {"kind": "zvd"}}))
 
 
-def test_a_late_adaptation_falls_back_to_the_nominal_run(
-    model: ReducedModel, plan: Trajectory
+def test_the_run_does_not_depend_on_the_compute_time(model: ReducedModel, plan: Trajectory) -> None:
+    """The new references take effect at the modelled latency whatever the wall time: a budget
+    no machine meets changes nothing of the run, and a latency below the compute time is
+    recorded as late, the adapted plan still run."""
+    law = make_controller("ac", model)
+    opts = SimOptions(settle=0.6, hold=0.2)
+    plant = model.with_payload(2.0)
+    base = simulate(ReducedPlant(plant), law, plan, opts, adapter=PayloadAdapter(law, plan))
+    tight = AdaptOptions(budget=1e-6, latency=0.25)
+    same = simulate(ReducedPlant(plant), law, plan, opts, adapter=PayloadAdapter(law, plan, tight))
+    np.testing.assert_array_equal(same["q_M"], base["q_M"])
+    late = simulate(ReducedPlant(plant), law, plan, opts,
+                    adapter=PayloadAdapter(law, plan, AdaptOptions(latency=1e-3)))  # fmt: skip
+    rec = late.meta["adaptation"]
+    assert not rec["fell_back"] and rec["late_s"] > 0 and rec["latency_s"] == 1e-3
+    with pytest.raises(ValueError, match="latency must be"):
+        AdaptOptions(latency=0.0)
+
+
+def test_a_failed_identification_runs_the_nominal_plan(
+    model: ReducedModel, plan: Trajectory, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    import flexsim.adaptive as adaptive
+
+    def fail(*a: object, **k: object) -> None:
+        raise IdentificationError("the drive of axis [2] is at its torque limit")
+
+    monkeypatch.setattr(adaptive, "identify_payload", fail)
     law = make_controller("ac", model)
     opts = SimOptions(settle=0.6, hold=0.2)
     nominal = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts)
-    late = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
-                    adapter=PayloadAdapter(law, plan, AdaptOptions(budget=1e-6)))  # fmt: skip
-    rec = late.meta["adaptation"]
-    assert rec["fell_back"] and "budget" in rec["reason"]
-    assert rec["t_e_adapted"] == plan.duration and len(late.t) == len(nominal.t)
-    np.testing.assert_array_equal(late["q_M"], nominal["q_M"])  # exactly the nominal run
+    run = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
+                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    rec = run.meta["adaptation"]
+    assert rec["fell_back"] and "torque limit" in rec["reason"]
+    np.testing.assert_array_equal(run["q_M"], nominal["q_M"])  # exactly the nominal run
 
 
 def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(

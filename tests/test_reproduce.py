@@ -12,7 +12,7 @@ import pytest
 
 import flexsim.experiments.reproduce as rep
 from flexsim.experiments.common import Context
-from flexsim.experiments.mode_aware import MODE_AWARE_CASES
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES
 from flexsim.planners.cases import CASES
 

@@ -122,13 +122,13 @@ def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:
         return None
     band = args.shaper_band
     if args.shaper == "si" and band is None:
-        from flexsim.experiments.mode_aware import DEFAULT_BAND
+        from flexsim.mode_aware import DEFAULT_BAND
 
         band = DEFAULT_BAND
     freqs = _floats(args.shaper_freq, "--shaper-freq")
     damping = _floats(args.shaper_damping, "--shaper-damping") or [0.0]
     if not freqs:
-        from flexsim.experiments.mode_aware import end_pose_modes
+        from flexsim.mode_aware import end_pose_modes
 
         modes = end_pose_modes(model)
         freqs = [m.frequency_hz for m in modes]
@@ -149,7 +149,7 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
         raise ValueError("--shaper-band is the band of --shaper si and of --mode-aware; give "
                          "one of them")  # fmt: skip
     if args.mode_aware:
-        from flexsim.experiments.mode_aware import ModeAwareRule, mode_aware_options
+        from flexsim.mode_aware import ModeAwareRule, mode_aware_options
 
         rule = ModeAwareRule() if args.shaper_band is None else ModeAwareRule(band=args.shaper_band)
         opts = mode_aware_options(model, args.planner, opts, rule)

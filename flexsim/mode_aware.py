@@ -144,10 +144,14 @@ def mode_aware_options(
     if kind not in SETTINGS:
         raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(SETTINGS)}")
     base = base or PlannerOptions()
+    rule = rule or ModeAwareRule()
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
-    ddQ, shaper = (rule or ModeAwareRule()).settings(model, dQ)
+    ddQ, shaper = rule.settings(model, dQ)
     limits = {"ddQ_A": ddQ.tolist(), **base.limits}
-    return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper)
+    origin = {"mode_aware": {"band": rule.band, "ramp_periods": rule.ramp_periods,
+                             "N": base.N, "limits": {k: list(v) for k, v in base.limits.items()}}}  # fmt: skip
+    return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper,
+                               origin={**base.origin, **origin})  # fmt: skip
 
 
 def frequency_band(
