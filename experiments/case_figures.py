@@ -26,8 +26,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from flexsim.experiments.common import Context, figure_layout, save_figure
-from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.metrics import case_metrics, dQ_A_true, sigma_b_combined, sigma_b_est
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import Case
 from flexsim.runlog import RunLog
 

@@ -27,9 +27,9 @@ from numpy.typing import NDArray
 
 from flexsim.atomic import atomic_write, atomic_write_text, jsonable
 from flexsim.controllers.laws import ControlLaw, make_controller
-from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.metrics import RESIDUAL_WINDOW
 from flexsim.mjcf import MjcfOptions, Robot, build_robot
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import RobotParams, load_params
 from flexsim.path import Path as FlexPath
 from flexsim.planners.cases import cached_case_trajectory

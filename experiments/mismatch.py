@@ -32,12 +32,12 @@ from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.experiments.study_exec import check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
 from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import CASES, cached_case_trajectory
 from flexsim.planners.problem import PlannerOptions

@@ -42,8 +42,8 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.experiments.common import Context, save_figure
-from flexsim.mode_aware import SETTINGS, mode_shaper
 from flexsim.metrics import case_metrics
+from flexsim.mode_aware import SETTINGS, mode_shaper
 from flexsim.planners.bounds import dense_check, minimal_polynomial_duration, plan_limits
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.polynomial import PathPolynomial, polynomial_trajectory

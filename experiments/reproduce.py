@@ -19,9 +19,9 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.experiments.common import Context
-from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES, run_experiment
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import CASES, PAPER
 from flexsim.progress import steps
 

@@ -32,6 +32,11 @@ import numpy as np
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
+from flexsim.experiments.study_exec import check_scheduler, execute
+from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
+from flexsim.files import read_json
+from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
+from flexsim.mjcf import MjcfOptions, Robot, SimulationUnstableError, build_robot
 from flexsim.mode_aware import (
     DEFAULT_BAND,
     RAMP_PERIODS,
@@ -39,11 +44,6 @@ from flexsim.mode_aware import (
     end_pose_modes,
     mode_aware_options,
 )
-from flexsim.experiments.study_exec import check_scheduler, execute
-from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
-from flexsim.files import read_json
-from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
-from flexsim.mjcf import MjcfOptions, Robot, SimulationUnstableError, build_robot
 from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.problem import PlannerOptions

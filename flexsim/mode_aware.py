@@ -148,8 +148,9 @@ def mode_aware_options(
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
     ddQ, shaper = rule.settings(model, dQ)
     limits = {"ddQ_A": ddQ.tolist(), **base.limits}
+    given = {k: list(v) for k, v in base.limits.items()}
     origin = {"mode_aware": {"band": rule.band, "ramp_periods": rule.ramp_periods,
-                             "N": base.N, "limits": {k: list(v) for k, v in base.limits.items()}}}  # fmt: skip
+                             "N": base.N, "limits": given}}  # fmt: skip
     return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper,
                                origin={**base.origin, **origin})  # fmt: skip
 

@@ -12,8 +12,8 @@ import pytest
 
 import flexsim.experiments.reproduce as rep
 from flexsim.experiments.common import Context
-from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES
+from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import CASES
 
 CASE_KEYS = ("t_e", "rms_tcp_acc_error", "residual_vibration", "max_abs_Q_A", "max_abs_dQ_A",
