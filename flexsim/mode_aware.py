@@ -76,8 +76,11 @@ SETTINGS = {
     "pctom": Setting(ddQ_A=2.5e4, shaper="zvd"),
     "ptptom": Setting(ddQ_A=2.0e4, shaper="ei"),
 }
-#: the frequency uncertainty of the end-pose modes the shaper covers by default (fraction)
-DEFAULT_BAND = 0.15
+#: the frequency uncertainty of the end-pose modes the shaper covers by default (fraction):
+#: the end-pose mode moves by 3.8-5.1 % (wall thickness 3.5-3.8 % of it) over the ranges of
+#: models/mismatch_known_payload.toml at the paper's end pose and six workspace end poses
+#: (``python benchmarks/mode_band.py``, 2026-12-18)
+DEFAULT_BAND = 0.05
 #: dQ_A's ramp from 0 to its bound, in periods of the lowest lightly damped end-pose mode
 RAMP_PERIODS = 1.0
 

@@ -209,3 +209,39 @@ def test_adaptation_needs_room_in_the_settle_phase(model: ReducedModel, plan: Tr
     with pytest.raises(ValueError, match="settle phase longer"):
         simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.5, hold=0.0),
                  adapter=PayloadAdapter(law, plan))  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", ["pctom", pytest.param("ptptom", marks=pytest.mark.slow)])
+def test_a_mode_aware_plan_is_planned_again_for_the_identified_payload(
+    params: RobotParams, model: ReducedModel, kind: str
+) -> None:
+    """A mode-aware plan is not re-timed (its shaper would be detuned) but planned again by
+    its rule on the identified model: the shaper at that model's end-pose modes (a 2 kg
+    payload lowers them), every bound of the plan on the identified model's dense samples."""
+    from flexsim.adaptive import replan_mode_aware
+    from flexsim.mode_aware import mode_aware_options
+    from flexsim.planners.bounds import dense_check
+
+    opts = mode_aware_options(model, kind, PlannerOptions(N=40))
+    nominal, _ = cached_case_trajectory(model, f"{kind}_elastic", opts, label=f"{kind}_ma")
+    heavy = model.with_payload(2.0)
+    again = replan_mode_aware(heavy, nominal)
+    f_nom = nominal.meta["shaper"]["modes"][0]["frequency_hz"]
+    f_new = again.meta["shaper"]["modes"][0]["frequency_hz"]
+    assert f_new < 0.97 * f_nom
+    rule = {k: nominal.meta["origin"]["mode_aware"][k] for k in ("band", "ramp_periods", "N")}
+    assert {k: again.meta["origin"]["mode_aware"][k] for k in rule} == rule
+    limits = {k: np.asarray(v) for k, v in again.meta["limits"].items()}
+    worst = dense_check(heavy, again.z, tuple(limits), limits)
+    assert max(worst.values()) < 0.5  # % over a bound, on the dense samples
+    law = make_controller("ac", model)
+    robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=2.0))
+    run = simulate(MjcfPlant(robot, record_qpos=False), law, nominal,
+                   SimOptions(settle=0.6, hold=0.6, record_qpos=False),
+                   adapter=PayloadAdapter(law, nominal))  # fmt: skip
+    rec = run.meta["adaptation"]
+    assert not rec["fell_back"] and rec["replan"].startswith("planned again")
+    assert run.duration == pytest.approx(rec["t_e_replanned"])
+    with pytest.raises(ValueError, match="mode-aware rule"):
+        PayloadAdapter(law, Trajectory(**nominal.arrays(), meta={
+            **{k: v for k, v in nominal.meta.items() if k != "origin"}}, chain=nominal.chain))  # fmt: skip

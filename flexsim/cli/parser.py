@@ -313,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="FRACTION",
             help="the modes' frequency uncertainty the shaper covers (fraction, e.g. 0.15 "
             "for +-15 %%): the SI shaper's band (--shaper si) and the mode-aware plan's "
-            "(default 0.15, the end-pose mode's spread over models/mismatch_known_payload.toml)",
+            "(default 0.05, the end-pose mode's spread over models/mismatch_known_payload.toml)",
         )
         tp.add_argument(
             "--mode-aware",
