@@ -242,6 +242,6 @@ def test_a_mode_aware_plan_is_planned_again_for_the_identified_payload(
     rec = run.meta["adaptation"]
     assert not rec["fell_back"] and rec["replan"].startswith("planned again")
     assert run.duration == pytest.approx(rec["t_e_replanned"])
+    bare = {k: v for k, v in nominal.meta.items() if k != "origin"}
     with pytest.raises(ValueError, match="mode-aware rule"):
-        PayloadAdapter(law, Trajectory(**nominal.arrays(), meta={
-            **{k: v for k, v in nominal.meta.items() if k != "origin"}}, chain=nominal.chain))  # fmt: skip
+        PayloadAdapter(law, Trajectory(**nominal.arrays(), meta=bare, chain=nominal.chain))
