@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["DiscreteFilter", "derivative_filter"]
@@ -40,17 +39,23 @@ class DiscreteFilter:
     @property
     def delay_s(self) -> float:
         """Group delay at low frequency (0.01 f_c) [s]: how late the derivative arrives."""
+        import scipy.signal  # 0.7 s to import: only where a filter is made or used
+
         b, a = self.transfer_function()
         w = np.array([2 * np.pi * 0.01 * self.cutoff_hz * self.dt])
         _, gd = scipy.signal.group_delay((b, a), w)
         return float(gd[0] * self.dt)
 
     def transfer_function(self) -> tuple[FloatArray, FloatArray]:
+        import scipy.signal  # 0.7 s to import: only where a filter is made or used
+
         b, a = scipy.signal.ss2tf(self.A, self.B[:, None], self.C[None, :], np.array([[self.D]]))
         return np.asarray(b[0], dtype=float), np.asarray(a, dtype=float)
 
     def gain(self, f_hz: ArrayLike) -> NDArray[np.complex128]:
         """Complex frequency response at ``f_hz`` (compare with the ideal j 2 pi f)."""
+        import scipy.signal  # 0.7 s to import: only where a filter is made or used
+
         b, a = self.transfer_function()
         w = 2 * np.pi * np.asarray(f_hz, dtype=float) * self.dt
         _, h = scipy.signal.freqz(b, a, worN=w)
@@ -63,6 +68,8 @@ class DiscreteFilter:
     def apply(self, u: ArrayLike) -> FloatArray:
         """Filter a sampled signal u (n,) or (n, channels) offline, starting from the steady
         state of its first sample (``scipy.signal.lfilter`` on the same transfer function)."""
+        import scipy.signal  # 0.7 s to import: only where a filter is made or used
+
         ua = np.asarray(u, dtype=float)
         uu = ua if ua.ndim == 2 else ua[:, None]
         b, a = self.transfer_function()
@@ -78,6 +85,8 @@ def derivative_filter(dt: float, cutoff_hz: float = 40.0, order: int = 2) -> Dis
     Raises:
         ValueError: if the cutoff is not below the Nyquist frequency 1 / (2 dt), or order < 1.
     """
+    import scipy.signal  # 0.7 s to import: only where a filter is made or used
+
     nyquist = 0.5 / dt
     if not 0 < cutoff_hz < nyquist:
         raise ValueError(

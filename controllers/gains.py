@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.reduced import ReducedModel
@@ -108,6 +107,8 @@ def design_gains(
             f"bandwidth_ratio and damping must be > 0 and K_PQ >= 0, got {bandwidth_ratio}, "
             f"{damping}, {K_PQ}"
         )
+    import scipy.optimize  # 0.7 s to import: only where gains are designed
+
     p = model.params
     if q is None:
         q = model.kinematics.ik(0.5 * (p.path.start + p.path.end))

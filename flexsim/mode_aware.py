@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from flexsim.controllers.laws import make_controller
+from flexsim.metrics import RESIDUAL_BAND_EDGE
 from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.modes import Mode, closed_loop_modes
 from flexsim.params import RobotParams
@@ -134,14 +135,21 @@ class ModeAwareRule:
 def end_pose_modes(model: ReducedModel, *, controller: str = "ac") -> list[Mode]:
     """The lightly damped (zeta < :data:`LIGHT_DAMPING`) oscillating closed-loop modes of the
     MJCF robot at the end of the configured path (where both problems stop), with the
-    ``controller`` law of ``model`` and the parameter file's sensor delay."""
+    ``controller`` law of ``model`` and the parameter file's sensor delay. Where none is that
+    lightly damped (a few poses of the workspace), the least damped one above
+    :data:`~flexsim.metrics.RESIDUAL_BAND_EDGE` (the arm's first pair, which the motor and torque
+    loops damp well, is below it): what rings longest after the stop."""
 
     def build() -> tuple[Mode, ...]:
         p = model.params
         robot = build_robot(p, MjcfOptions(timestep=float(p.sensors.control_cycle)))
         q = model.kinematics.ik(p.path.end)
         modes = closed_loop_modes(robot, make_controller(controller, model), q)
-        return tuple(m for m in modes if m.damping_ratio < LIGHT_DAMPING)
+        light = tuple(m for m in modes if m.damping_ratio < LIGHT_DAMPING)
+        fast = [m for m in modes if m.frequency_hz > RESIDUAL_BAND_EDGE]
+        if light or not fast:
+            return light
+        return (min(fast, key=lambda m: m.damping_ratio),)
 
     return list(model.derived(("end_pose_modes", controller), build))
 
