@@ -115,8 +115,6 @@ class WorkspaceConfig:
     #: the mode-aware plans' rule (:class:`flexsim.mode_aware.ModeAwareRule`)
     band: float = DEFAULT_BAND
     ramp_periods: float = RAMP_PERIODS
-    stop_ramp_periods: float = 0.0
-    stop_periods: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.motions, bool) or not 1 <= self.motions <= MAX_MOTIONS:
@@ -124,18 +122,12 @@ class WorkspaceConfig:
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
             raise ValueError(f"seed must be an integer in [0, 2^63), got {self.seed!r}")
         PlannerOptions(N=self.grid)  # the grid's own check
-        self.rule  # noqa: B018 (the rule's own check)
+        ModeAwareRule(self.band, self.ramp_periods)  # the rule's own check
         SimOptions(settle=self.settle, hold=self.hold)
         if self.hold < RESIDUAL_WINDOW:
             raise ValueError(
                 f"hold must be >= the residual window {RESIDUAL_WINDOW} s, got {self.hold}"
             )
-
-    @property
-    def rule(self) -> ModeAwareRule:
-        return ModeAwareRule(
-            self.band, self.ramp_periods, self.stop_ramp_periods, self.stop_periods
-        )
 
     def describe(self) -> dict[str, Any]:
         return asdict(self)
@@ -181,7 +173,7 @@ def _plan_options(
     base = PlannerOptions(N=config.grid, elastic_limits=case != "none")
     if case != "mode_aware":
         return base
-    return mode_aware_options(model, kind, base, config.rule)
+    return mode_aware_options(model, kind, base, ModeAwareRule(config.band, config.ramp_periods))
 
 
 def _row(task: MotionTask, problem: str, case: str) -> dict[str, Any]:

@@ -264,8 +264,7 @@ def replan_mode_aware(
         bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
         limits[name] = bound * (1.0 - elastic_margin)
     base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()})
-    rule = ModeAwareRule(**{k: float(origin[k]) for k in (
-        "band", "ramp_periods", "stop_ramp_periods", "stop_periods") if k in origin})  # fmt: skip
+    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]))
     kin = model.kinematics
     if meta["kind"] == "pctom":
         assert trajectory.chain is not None and trajectory.chain.line is not None

@@ -92,44 +92,24 @@ class ModeAwareRule:
 
     band: float = DEFAULT_BAND  # frequency uncertainty of the modes (fraction), SI shaper
     ramp_periods: float = RAMP_PERIODS  # dQ_A ramps over this many periods of f_1
-    #: in the last ``stop_periods`` periods of f_1 before the stop, dQ_A ramps over
-    #: ``stop_ramp_periods`` periods (0: no stop window)
-    stop_ramp_periods: float = 0.0
-    stop_periods: float = 0.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.band, float | int) and 0 < self.band < 1):
             raise ValueError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
-        for name in ("ramp_periods", "stop_ramp_periods", "stop_periods"):
-            v = getattr(self, name)
-            lo_ok = v > 0 if name == "ramp_periods" else v >= 0
-            if not (isinstance(v, float | int) and lo_ok and v <= 10):
-                raise ValueError(f"{name} must be in {'(0' if name == 'ramp_periods' else '[0'}, "
-                                 f"10], got {v!r}")  # fmt: skip
+        if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
+            raise ValueError(f"ramp_periods must be in (0, 10], got {self.ramp_periods!r}")
 
     def settings(self, model: ReducedModel, dQ_A_bound: np.ndarray) -> tuple[np.ndarray, Shaper]:
         """(ddQ_A bound per axis [N m/s^2], shaper) at the model's end-pose modes."""
-        f1, shaper = self._modes(model)
-        return np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods, shaper
-
-    def stop_settings(
-        self, model: ReducedModel, dQ_A_bound: np.ndarray
-    ) -> tuple[np.ndarray, float] | None:
-        """(ddQ_A bound per axis [N m/s^2], window [s]) before the stop, or None."""
-        if not (self.stop_ramp_periods > 0 and self.stop_periods > 0):
-            return None
-        f1, _ = self._modes(model)
-        bound = np.asarray(dQ_A_bound, dtype=float) * f1 / self.stop_ramp_periods
-        return bound, self.stop_periods / f1
-
-    def _modes(self, model: ReducedModel) -> tuple[float, Shaper]:
         modes = end_pose_modes(model)
         if not modes:
             raise ValueError("the closed loop has no lightly damped mode at the end pose: no "
                              "frequency to shape; give one with --shaper-freq")  # fmt: skip
+        f1 = min(m.frequency_hz for m in modes)
+        ddQ = np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods
         shaper = make_shaper("si", [m.frequency_hz for m in modes],
                              [m.damping_ratio for m in modes], band=self.band)  # fmt: skip
-        return min(m.frequency_hz for m in modes), shaper
+        return ddQ, shaper
 
 
 def end_pose_modes(model: ReducedModel, *, controller: str = "ac") -> list[Mode]:
@@ -180,13 +160,10 @@ def mode_aware_options(
     ddQ, shaper = rule.settings(model, dQ)
     limits = {"ddQ_A": ddQ.tolist(), **base.limits}
     given = {k: list(v) for k, v in base.limits.items()}
-    origin = {"mode_aware": {**dataclasses.asdict(rule), "N": base.N, "limits": given}}
-    stop = rule.stop_settings(model, dQ)
-    extra: dict[str, Any] = {}
-    if stop is not None:
-        extra = {"stop_limits": {"ddQ_A": stop[0].tolist()}, "stop_window": stop[1]}
+    origin = {"mode_aware": {"band": rule.band, "ramp_periods": rule.ramp_periods,
+                             "N": base.N, "limits": given}}  # fmt: skip
     return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper,
-                               origin={**base.origin, **origin}, **extra)  # fmt: skip
+                               origin={**base.origin, **origin})  # fmt: skip
 
 
 def frequency_band(

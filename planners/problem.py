@@ -10,7 +10,6 @@ caller chooses, :class:`SolveStatus` and the errors how a solve ends.
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -159,11 +158,6 @@ class PlannerOptions:
             (:mod:`flexsim.shaping`): every bound holds on the shaped trajectory; see
             :func:`solve_shaped`. None: no shaping.
         ipopt: further IPOPT options (override the defaults).
-        stop_limits: tighter bounds (name -> one value or three, as ``limits``) in the last
-            ``stop_window`` seconds of the motion (of the shaped trajectory, with a shaper):
-            what the stop excites rings in the hold, what the motion excites earlier can decay.
-        stop_window: how long before t_e ``stop_limits`` hold [s] (the window is placed with
-            the duration guess of the solve, so within its accuracy, a few %).
         origin: how these options were made (e.g. the mode-aware rule and its arguments),
             recorded in the plan's meta (``origin``) so the plan can be made again for another
             model (the adaptive run re-plans a mode-aware plan from it).
@@ -179,17 +173,10 @@ class PlannerOptions:
     limits: Mapping[str, Any] = field(default_factory=dict)
     shaper: Shaper | None = None
     ipopt: Mapping[str, Any] = field(default_factory=dict)
-    stop_limits: Mapping[str, Any] = field(default_factory=dict)
-    stop_window: float = 0.0
     origin: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "limits", check_limits(self.limits))
-        object.__setattr__(self, "stop_limits", check_limits(self.stop_limits))
-        if not (math.isfinite(self.stop_window) and 0.0 <= self.stop_window <= 60.0):
-            raise ValueError(f"stop_window must be a time in [0, 60] s, got {self.stop_window!r}")
-        if self.stop_limits and self.stop_window == 0.0:
-            raise ValueError("stop_limits need a stop_window > 0 s to hold in")
         if self.shaper is not None and self.shaper.is_identity:
             object.__setattr__(self, "shaper", None)
         if isinstance(self.N, bool) or not isinstance(self.N, int) or not 4 <= self.N <= MAX_N:

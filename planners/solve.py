@@ -34,13 +34,7 @@ from flexsim.planners.problem import (
 )
 from flexsim.planners.results import PlanResult
 from flexsim.planners.solveinfo import SolveInfo
-from flexsim.planners.transcription import (
-    Grid,
-    describe_row,
-    row_bounds,
-    row_values,
-    tighten_at_stop,
-)
+from flexsim.planners.transcription import Grid, describe_row, row_bounds, row_values
 from flexsim.reduced import ReducedModel
 
 __all__ = ["solve", "usable_warm_start"]
@@ -210,9 +204,6 @@ def solve(
     full = point_type_for(problem, model).with_limits(limits)
     grid = Grid(d, N, problem.scale, T_guess, shifts, weights)
     rows = row_bounds(full, names, grid, problem.jerk_is_state)
-    if options.stop_limits:
-        stop = {k: np.asarray(v, dtype=float) for k, v in options.stop_limits.items()}
-        rows = tighten_at_stop(rows, full, grid, stop, options.stop_window * N / T_guess)
     D, b = grid.linear_constraints(problem.x_start, problem.x_end)
     P = grid.point_map()
     bounded = rows.bounded

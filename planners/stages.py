@@ -28,7 +28,6 @@ from flexsim.shaping import Shaper
 __all__ = [
     "SHAPER_FREQUENCY_TOLERANCE",
     "SHAPER_GRID_RANGE",
-    "STOP_WINDOW_TOLERANCE",
     "solve_refined",
     "solve_shaped",
 ]
@@ -40,9 +39,6 @@ IntArray = NDArray[np.int64]
 SHAPER_FREQUENCY_TOLERANCE = 1e-2
 #: how far :func:`solve_shaped` may move the grid size from the one asked for (fraction of N)
 SHAPER_GRID_RANGE = 0.1
-#: relative error of the duration guess beyond which a plan with a stop window
-#: (``PlannerOptions.stop_limits``) is solved again with the duration found
-STOP_WINDOW_TOLERANCE = 0.02
 
 
 def _grid_sizes(N: int, spread: float = SHAPER_GRID_RANGE) -> range:
@@ -199,18 +195,8 @@ def solve_refined(
         return solve_shaped(problem, model, options, T_guess=T_guess, warm_start=warm_start,
                             progress=progress)  # fmt: skip
     if warm_start is not None or options.coarse_N is None or options.coarse_N >= options.N:
-        t_e, spline, info = solve(problem, model, options, T_guess=T_guess,
-                                  warm_start=warm_start, progress=progress)  # fmt: skip
-        if options.stop_limits and abs(t_e / T_guess - 1.0) > STOP_WINDOW_TOLERANCE:
-            # the stop window was placed with the duration guess: again with the duration
-            # found, from its solution (a second solve of a few iterations)
-            again, spline, info2 = solve(problem, model, options, T_guess=t_e,
-                                         initial=info.unshaped, progress=progress)  # fmt: skip
-            info = dataclasses.replace(info2, iterations=info.iterations + info2.iterations,
-                                       build_s=info.build_s + info2.build_s,
-                                       solve_s=info.solve_s + info2.solve_s)  # fmt: skip
-            t_e = again
-        return t_e, spline, info
+        return solve(problem, model, options, T_guess=T_guess, warm_start=warm_start,
+                     progress=progress)  # fmt: skip
     stages = [options.N]
     while stages[-1] // 2 >= options.coarse_N:
         stages.append(stages[-1] // 2)

@@ -38,7 +38,6 @@ __all__ = [
     "row_bounds",
     "row_values",
     "sparse_constant",
-    "tighten_at_stop",
     "to_scipy",
 ]
 
@@ -287,35 +286,6 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
     per_point[full.m - n_left + 3 * k : full.m - n_left + 3 * k + 3] = False
     screenable = np.concatenate([np.zeros(grid.n_lin, dtype=bool), np.tile(per_point, grid.n_full)])
     return Rows(grid.n_lin, full.m, lb, ub, screenable)
-
-
-def tighten_at_stop(rows: Rows, full: PointType, grid: Grid, stop: dict[str, FloatArray],
-                    window_intervals: float) -> Rows:  # fmt: skip
-    """``rows`` with the bounds ``stop`` (physical units, per axis) on the points in the last
-    ``window_intervals`` intervals of the grid (its nodes at k, mid-points at k + 1/2, the
-    final node at Np), both sides of a node for the control-dependent ones; a bound is only
-    ever tightened."""
-    Np = grid.Np
-    times = np.concatenate([np.arange(Np, dtype=float), np.arange(Np) + 0.5, [float(Np)]])
-    late = np.flatnonzero(times >= Np - window_intervals)
-    lb, ub = rows.lb.copy(), rows.ub.copy()
-    n_left = 3 * len(CONTROL_DEPENDENT)
-    for name, bound in stop.items():
-        cols = [3 * BOUND_NAMES.index(name) + a for a in range(3)]
-        if name in CONTROL_DEPENDENT:
-            k = CONTROL_DEPENDENT.index(name)
-            cols += [full.m - n_left + 3 * k + a for a in range(3)]
-        b3 = np.concatenate([bound, bound]) if len(cols) == 6 else bound
-        for p in late:
-            idx = rows.n_lin + p * full.m + np.asarray(cols)
-            if p == 0:  # node 0 has no left side
-                idx, bb = idx[:3], b3[:3]
-            else:
-                bb = b3
-            limit = bb * full.scale[np.asarray(cols)[: len(idx)]]
-            ub[idx] = np.minimum(ub[idx], limit)
-            lb[idx] = np.maximum(lb[idx], -limit)
-    return Rows(rows.n_lin, rows.m, lb, ub, rows.screenable)
 
 
 def row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
