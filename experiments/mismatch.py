@@ -65,6 +65,10 @@ METRICS = (
     "t_e",
     "rms_tcp_acc_error",
     "residual_vibration",
+    "residual_low",
+    "residual_high",
+    "residual_share_y",
+    "stop_error",
     "max_abs_Q_A",
     "max_abs_dQ_A",
     "max_sigma_b_ratio",
@@ -208,6 +212,7 @@ def _row_metrics(run: RunLog, params: RobotParams) -> dict[str, float]:
     return {
         "t_e": run.duration,
         **{k: float(np.max(m[k])) for k in METRICS if k in m},
+        "residual_share_y": float(m["residual_axis_share"][1]),
         "max_tcp_error": float(np.max(tcp_err)),
     }
 

@@ -169,20 +169,23 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         f"cases = {a['rows']} runs; failed runs: {sum(a['failed'].values())}. Plans N = "
         f"{config.grid}, nominal; the MJCF robot perturbed per sample"
         + (
-            "; every run adaptive (payload identified in the settle phase, plan re-timed)."
+            "; every run adaptive (payload identified in the settle phase, the plan re-timed, "
+            "a mode-aware one planned again)."
             if config.adaptive
             else "."
         ),
         "",
         "## Robustness: 95th percentile over the samples, with / without the elastic bounds",
-        "",
-        "| planner | residual vibration [m/s^2] | sigma_b / sigma_max | RMS TCP acc. error "
-        "[m/s^2] | share with sigma_b > sigma_max |",
-        "| --- | --- | --- | --- | --- |",
     ]
-    for kind, r in a["robustness"].items():
-        if "residual_vibration" not in r:
-            continue
+    paired = {k: r for k, r in a["robustness"].items() if "residual_vibration" in r}
+    if paired:
+        lines += ["", "| planner | residual vibration [m/s^2] | sigma_b / sigma_max | RMS TCP "
+                  "acc. error [m/s^2] | share with sigma_b > sigma_max |",
+                  "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    else:
+        lines += ["", "(no planner with both cases, with and without the elastic bounds, in "
+                  "this study)"]  # fmt: skip
+    for kind, r in paired.items():
         rv, sb, rms = r["residual_vibration"], r["max_sigma_b_ratio"], r["rms_tcp_acc_error"]
         sh = r["share_sigma_b_above_max"]
         lines.append(

@@ -125,3 +125,16 @@ def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path
     side = summary["comparison"]
     assert set(side) == {"payload unknown, adaptive", "payload unknown"}
     assert "side by side" in (folder / "summary.md").read_text()
+
+
+def test_mode_aware_cases_run_in_a_study(tmp_path: Path) -> None:
+    """The mode-aware plans are cases of a study like the paper's four (issue: composition):
+    planned once by their rule on the nominal model, run on each perturbed robot."""
+    cfg = StudyConfig(samples=1, seed=3, cases=("pctom_mode_aware",), grid=30)
+    rows = read_rows(run_study(cfg, tmp_path, workers=1))
+    assert [r["case"] for r in rows] == ["pctom_mode_aware"] and rows[0]["error"] == ""
+    traj = study_trajectories(cfg)["pctom_mode_aware"]
+    assert traj.meta["shaper"] and "mode_aware" in traj.meta["origin"]
+    assert float(rows[0]["t_e"]) == pytest.approx(traj.duration)
+    with pytest.raises(ValueError, match="unknown case"):
+        StudyConfig(cases=("pctom_shaped",))
