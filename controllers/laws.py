@@ -15,8 +15,9 @@ controllers differ only in their references and gains:
 * ``ac`` (flatness-based 2-DOF control): u_ref = u_FF = Q_M,d of eq. (16), q_ref, dq_ref = q_M,d,
   dq_M,d of eq. (15); all gains of :mod:`gains`. The joint-torque reference is, by default
   (``torque_reference="consistent"``), eq. (20) applied to the desired motion (q_M,d and the
-  accelerometer signals the reduced model predicts along z_d) and its dQ_A the same derivative
-  filter run over it: the torque error is then exactly zero on a perfectly tracked motion. With
+  accelerometer signals the reduced model predicts along z_d, the elbow's sideways deflection
+  of the beam model included, low-passed at :data:`ELBOW_CUTOFF_HZ`) and its dQ_A the same
+  derivative filter run over it: the torque error is then zero on a perfectly tracked motion. With
   ``"eq18"`` it is Q_A,d of eq. (18) and dQ_A,d, as the paper writes it; then the estimator's
   lumped-mass error (1-3 % of Q_A) and the filter's delay (5.6 ms) act as a disturbance, which
   on the reduced model costs about 20x in TCP-acceleration tracking (measured, see the tests).
@@ -55,6 +56,12 @@ FloatArray = NDArray[np.float64]
 CONTROLLERS = ("pd", "ac")
 #: what the AC joint-torque loop compares the estimate with
 TORQUE_REFERENCES = ("consistent", "eq18")
+#: the beam model's elbow deflection in AC's torque reference is quasi-static: it follows the
+#: plan's snap, which jumps at every grid node, at once, which the beams (their modes at
+#: 4-17 Hz) cannot; above 20 Hz it is only those jumps, which made the stiff gear ring near
+#: 100 Hz (measured on the paper's PTPTOM elastic plan, N = 100: true max |dQ_A| 5880 N m/s
+#: unsmoothed, 3520 smoothed, the residual vibration within 1 % either way)
+ELBOW_CUTOFF_HZ = 20.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,9 @@ class ControlLaw:
     dQ_filter: DiscreteFilter
     gravity_compensation: bool = True  # pd only
     torque_reference: str = "consistent"  # ac only: "consistent" or "eq18" (see module doc)
+    #: ac with the beam model: the elbow IMU's predicted sideways deflection in the torque
+    #: reference is low-passed (zero phase) at this frequency (0: not)
+    elbow_cutoff_hz: float = ELBOW_CUTOFF_HZ
     info: dict[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -175,6 +185,7 @@ class ControlLaw:
             },
             "gravity_compensation": self.gravity_compensation if self.name == "pd" else None,
             "torque_reference": self.torque_reference if self.name == "ac" else None,
+            "elbow_cutoff_hz": self.elbow_cutoff_hz if self.name == "ac" else None,
             **self.info,
         }
 
@@ -189,11 +200,24 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
             Q_ref, dQ_ref = flat["Q_A"], flat["dQ_A"]
         else:
             imu = law.model.imu(*z)
-            Q_ref = law.estimate(flat["q_M"], imu["a1"], imu["a2"])
+            a1 = imu["a1"]
+            if law.model.beam_compliance and law.elbow_cutoff_hz and z.shape[1] > 30:
+                rigid = law.model.imu(z[0], z[1], z[2])["a1"]
+                a1 = rigid + _smooth(a1 - rigid, law.elbow_cutoff_hz,
+                                     law.model.params.sensors.control_cycle)  # fmt: skip
+            Q_ref = law.estimate(flat["q_M"], a1, imu["a2"])
             dQ_ref = law.dQ_filter.apply(Q_ref)
         return np.hstack([flat["q_M"], flat["dq_M"], Q_ref, dQ_ref, law.feedforward(z, flat)])
     zero = np.zeros((n, 3))
     return np.hstack([z[0], z[1], zero, zero, law.feedforward(z, flat)])
+
+
+def _smooth(x: FloatArray, cutoff_hz: float, dt: float) -> FloatArray:
+    """Zero-phase 2nd-order Butterworth low-pass along the samples (n, 3)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    sos = butter(2, cutoff_hz, fs=1.0 / dt, output="sos")
+    return np.asarray(sosfiltfilt(sos, x, axis=0))
 
 
 def make_controller(

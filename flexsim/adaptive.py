@@ -221,6 +221,7 @@ class PayloadAdapter:
                          masses=fit_lumped_masses(model), dQ_filter=base.dQ_filter,
                          gravity_compensation=base.gravity_compensation,
                          torque_reference=base.torque_reference,
+                         elbow_cutoff_hz=base.elbow_cutoff_hz,
                          info={**base.info, "adapted_payload_kg": est.mass})  # fmt: skip
         record["rearm_s"] = time.perf_counter() - t2
         return Adaptation(law, new, record)
