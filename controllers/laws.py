@@ -201,7 +201,7 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
         else:
             imu = law.model.imu(*z)
             a1 = imu["a1"]
-            if law.model.beam_compliance and law.elbow_cutoff_hz and z.shape[1] > 30:
+            if law.model.beam_compliance and law.elbow_cutoff_hz:
                 rigid = law.model.imu(z[0], z[1], z[2])["a1"]
                 a1 = rigid + _smooth(a1 - rigid, law.elbow_cutoff_hz,
                                      law.model.params.sensors.control_cycle)  # fmt: skip
@@ -213,11 +213,20 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
 
 
 def _smooth(x: FloatArray, cutoff_hz: float, dt: float) -> FloatArray:
-    """Zero-phase 2nd-order Butterworth low-pass along the samples (n, 3)."""
+    """Zero-phase 2nd-order Butterworth low-pass along the samples (n, 3) of a signal that is
+    zero at rest: filtered over its support and 0.2 s either side only, so the result does
+    not depend on how long the rest around it is."""
     from scipy.signal import butter, sosfiltfilt
 
+    on = np.flatnonzero(np.any(x != 0.0, axis=1))
+    out = np.zeros_like(x)
+    if on.size == 0:
+        return out
+    pad = round(0.2 / dt)
+    a, b = max(on[0] - pad, 0), min(on[-1] + pad + 1, len(x))
     sos = butter(2, cutoff_hz, fs=1.0 / dt, output="sos")
-    return np.asarray(sosfiltfilt(sos, x, axis=0))
+    out[a:b] = sosfiltfilt(sos, x[a:b], axis=0)
+    return out
 
 
 def make_controller(
