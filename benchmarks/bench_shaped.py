@@ -20,7 +20,7 @@ import json
 import statistics
 import time
 
-from flexsim.mode_aware import SETTINGS, mode_aware_options
+from flexsim.mode_aware import mode_aware_options
 from flexsim.params import load_params
 from flexsim.planners.cases import plan_case
 from flexsim.planners.problem import PlannerOptions
@@ -36,7 +36,7 @@ def main(repeats: int) -> dict[str, object]:
         shaped = mode_aware_options(model, kind, base)
         variants = {
             "elastic": base,
-            "d2Q_A bound": dataclasses.replace(base, limits={"ddQ_A": SETTINGS[kind].ddQ_A}),
+            "d2Q_A bound": dataclasses.replace(base, limits={"ddQ_A": shaped.limits["ddQ_A"]}),
             "mode-aware": shaped,
         }
         rows: dict[str, list[dict[str, float]]] = {v: [] for v in (*variants, "mode-aware warm")}

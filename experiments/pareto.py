@@ -43,7 +43,7 @@ import numpy as np
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.experiments.common import Context, save_figure
 from flexsim.metrics import case_metrics
-from flexsim.mode_aware import SETTINGS, mode_shaper
+from flexsim.mode_aware import ModeAwareRule, mode_aware_options, mode_shaper
 from flexsim.planners.bounds import dense_check, minimal_polynomial_duration, plan_limits
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.polynomial import PathPolynomial, polynomial_trajectory
@@ -148,11 +148,20 @@ def _elastic_shaped(
         for dd in bounds:
             limits = {} if dd is None else {"ddQ_A": dd}
             opts = PlannerOptions(N=ctx.grid, limits=limits, shaper=mode_shaper(ctx.model, shaper))
-            s = SETTINGS[kind]
-            tag = " (mode-aware)" if (s.shaper == shaper and s.ddQ_A == dd) else ""
-            label = f"{shaper}, d2Q_A <= {dd:.3g}{tag}" if dd else f"{shaper}{tag}"
+            label = f"{shaper}, d2Q_A <= {dd:.3g}" if dd else shaper
             traj, _ = _plan(ctx, f"{kind}_elastic", opts, f"{kind}-{shaper}-{dd}")
             yield _Point(problem, "elastic_shaped", label, traj)
+
+
+def _mode_aware(ctx: Context, kind: str) -> Iterator[_Point]:
+    """The mode-aware plan: the rule's shaper and d2Q_A bound (flexsim.mode_aware)."""
+    problem = next(p for p, k in PROBLEMS.items() if k == kind)
+    rule = ModeAwareRule()
+    opts = mode_aware_options(ctx.model, kind, PlannerOptions(N=ctx.grid), rule)
+    label = (f"SI +-{100 * rule.band:g} %, d2Q_A ramp {rule.ramp_periods:g} period "
+             "(mode-aware)")  # fmt: skip
+    traj, _ = _plan(ctx, f"{kind}_elastic", opts, f"{kind}-mode-aware")
+    yield _Point(problem, "elastic_shaped", label, traj)
 
 
 def _polynomial(ctx: Context, factors: tuple[float, ...]) -> Iterator[_Point]:
@@ -211,6 +220,7 @@ def _candidates(ctx: Context) -> list[Callable[[], Iterator[_Point]]]:
             lambda kind=kind: _elastic_ddq(ctx, kind, bounds),  # type: ignore[misc]
             lambda kind=kind: _shaped(ctx, kind),  # type: ignore[misc]
             lambda kind=kind: _elastic_shaped(ctx, kind, shapers, bounds),  # type: ignore[misc]
+            lambda kind=kind: _mode_aware(ctx, kind),  # type: ignore[misc]
         ]
     out += [
         lambda: _polynomial(ctx, (1.0, 1.5) if q else (1.0, 1.2, 1.5, 2.0)),

@@ -47,10 +47,9 @@ __all__ = [
     "DEFAULT_BAND",
     "LIGHT_DAMPING",
     "MODE_AWARE_CASES",
+    "PROBLEMS",
     "RAMP_PERIODS",
-    "SETTINGS",
     "ModeAwareRule",
-    "Setting",
     "end_pose_modes",
     "frequency_band",
     "mode_aware_options",
@@ -63,20 +62,8 @@ MODE_AWARE_CASES = ("pctom_mode_aware", "ptptom_mode_aware")
 LIGHT_DAMPING = 0.2
 
 
-@dataclass(frozen=True)
-class Setting:
-    """What a mode-aware plan adds to the paper's bounds."""
-
-    ddQ_A: float  # bound on |d2Q_A/dt2| [N m/s^2], every axis
-    shaper: str  # shaper kind (flexsim.shaping.SHAPERS) at the end pose's modes
-
-
-#: the settings ``flexsim pareto`` swept on the paper's line (its ``elastic_shaped`` family),
-#: kept for that sweep; the mode-aware plans follow :class:`ModeAwareRule`
-SETTINGS = {
-    "pctom": Setting(ddQ_A=2.5e4, shaper="zvd"),
-    "ptptom": Setting(ddQ_A=2.0e4, shaper="ei"),
-}
+#: the problems a mode-aware plan exists for
+PROBLEMS = ("pctom", "ptptom")
 #: the frequency uncertainty of the end-pose modes the shaper covers by default (fraction):
 #: the end-pose mode moves by 3.8-5.1 % (wall thickness 3.5-3.8 % of it) over the ranges of
 #: models/mismatch_known_payload.toml at the paper's end pose and six workspace end poses
@@ -152,8 +139,8 @@ def mode_aware_options(
     """``base`` (default options) with the elastic bounds, and the d2Q_A bound and shaper of
     ``rule`` at the end-pose modes, for problem ``kind`` ("pctom" or "ptptom"; the rule is
     the same for both). A d2Q_A bound in ``base.limits`` is kept."""
-    if kind not in SETTINGS:
-        raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(SETTINGS)}")
+    if kind not in PROBLEMS:
+        raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(PROBLEMS)}")
     base = base or PlannerOptions()
     rule = rule or ModeAwareRule()
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
