@@ -7,9 +7,12 @@ identified payload and its error, the wall times the run records (identify, repl
 re-arm, the reference rows, total), and how many libraries were compiled during the run (none
 may be: every payload runs on the nominal model's compiled code, looked up in the cache).
 With ``--optimal`` also the time-optimal re-plan for the identified payload, warm-started from
-the nominal plan (what the settle phase cannot hold). Prints JSON: per run, and medians and
-maxima over the runs.
-Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal]``.
+the nominal plan (what the settle phase cannot hold). With ``--mode-aware`` the two mode-aware
+plans instead of the four cases: they are planned again for the identified payload in the run
+(replan_s is that re-plan; the run takes the new plan at the modelled latency, 0.25 s, and
+records how much later a real robot would start, late_s). Prints JSON: per run, and medians
+and maxima over the runs.
+Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware]``.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import flexsim.codegen as codegen
 from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.controllers.laws import make_controller
 from flexsim.mjcf import MjcfOptions, build_robot
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import load_params
 from flexsim.planners.cases import CASES, cached_plan, plan_case
 from flexsim.planners.problem import PlannerOptions
@@ -35,7 +39,9 @@ from flexsim.sim import MjcfPlant, SensorNoise, SimOptions, simulate
 TIMES = ("identify_s", "replan_s", "rearm_s", "references_s", "total_s")
 
 
-def main(payloads: list[float], noise_acc: float, optimal: bool) -> dict[str, Any]:
+def main(
+    payloads: list[float], noise_acc: float, optimal: bool, mode_aware: bool = False
+) -> dict[str, Any]:
     params = load_params()
     model = build_reduced_model(params)
     compiled: list[int] = []
@@ -49,8 +55,14 @@ def main(payloads: list[float], noise_acc: float, optimal: bool) -> dict[str, An
     runs = []
     opts = SimOptions(settle=ADAPTIVE_SETTLE, hold=0.0, noise=SensorNoise(acc=noise_acc),
                       record_qpos=False)  # fmt: skip
-    for case in CASES:
-        traj, _ = cached_plan(model, case, PlannerOptions(N=200))
+    cases = MODE_AWARE_CASES if mode_aware else CASES
+    for case in cases:
+        if mode_aware:
+            kind = case.split("_")[0]
+            ma = mode_aware_options(model, kind, PlannerOptions(N=200))
+            traj, _ = cached_plan(model, f"{kind}_elastic", ma, label=case)
+        else:
+            traj, _ = cached_plan(model, case, PlannerOptions(N=200))
         law = make_controller("ac", model)
         for m in payloads:
             robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=m))
@@ -70,6 +82,7 @@ def main(payloads: list[float], noise_acc: float, optimal: bool) -> dict[str, An
                 "t_e_nominal": a["t_e_nominal"],
                 "t_e_adapted": a["t_e_adapted"],
                 "compiles_during_run": len(compiled) - before,
+                "late_s": a.get("late_s", 0.0),
                 **{k: a.get(k) for k in TIMES},
             }
             if optimal and a.get("payload_identified_kg") is not None:
@@ -111,5 +124,6 @@ if __name__ == "__main__":
     ap.add_argument("--payloads", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     ap.add_argument("--noise-acc", type=float, default=0.05)
     ap.add_argument("--optimal", action="store_true", help="also the warm-started re-plan")
+    ap.add_argument("--mode-aware", action="store_true", help="the two mode-aware plans")
     a = ap.parse_args()
-    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal), indent=1))
+    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal, a.mode_aware), indent=1))
