@@ -9,8 +9,8 @@ the end, so the finished table does not depend on the order or on the executor.
 
 A local worker that dies (killed, out of memory) fails the tasks it held, each recorded with
 why (``failed(task, why)``), and the pool is started again for the rest; on Dask a lost worker
-fails its task the same way. Pool workers ignore Ctrl-C (the parent handles it in one line) and
-die with the parent on Linux.
+fails its task the same way. Pool workers ignore Ctrl-C: the parent handles it in one line,
+drops the queued tasks and ends the workers at once; they die with the parent on Linux.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager, suppress
 from typing import Any, Protocol
 
 from flexsim._exports import require
@@ -42,7 +44,6 @@ def _worker_init(started: Any, parent: int) -> None:
     """In each pool worker: Ctrl-C is the parent's to handle (one line, not a traceback per
     worker), on Linux the worker dies with the parent (no orphans after a SIGKILL), and it
     reports the tasks it starts on ``started``."""
-    import signal
     import sys
 
     global _STARTED
@@ -78,6 +79,26 @@ def _pool(workers: int) -> tuple[cf.ProcessPoolExecutor, Any]:
         initargs=(started, os.getpid()),
     )
     return ex, started
+
+
+@contextmanager
+def _stopped_on_interrupt(ex: cf.ProcessPoolExecutor) -> Iterator[None]:
+    """``with ex:`` that, on Ctrl-C, SIGTERM or a consumer that stops early, drops the queued
+    tasks and ends the workers at once: the executor's own exit would wait for every queued
+    task, so the whole study would run before the interrupt took effect (and its rows, which
+    reach the table only through this process, would be lost)."""
+    try:
+        yield
+    except BaseException:
+        # the executor has no public way to end a running task (its workers ignore SIGINT),
+        # and shutdown() forgets its processes, so they are ended first
+        for pid in list(getattr(ex, "_processes", None) or {}):
+            with suppress(OSError):
+                os.kill(pid, signal.SIGTERM)
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        ex.shutdown(wait=True)
 
 
 def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> None:
@@ -140,7 +161,7 @@ def execute(
     pending = {t.index: t for t in tasks}
     while pending:
         ex, started = _pool(workers)
-        with ex:
+        with _stopped_on_interrupt(ex):
             futs = {ex.submit(_run_reported, fn, t, shared): t for t in pending.values()}
             broken = False
             for f in cf.as_completed(futs):
@@ -166,7 +187,7 @@ def _run_alone(
 ) -> Rows:
     """One task in a pool of its own: its rows, or failed rows if its worker dies."""
     ex, _ = _pool(1)
-    with ex:
+    with _stopped_on_interrupt(ex):
         fut = ex.submit(_run_reported, fn, task, shared)
         try:
             return fut.result()

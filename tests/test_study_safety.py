@@ -204,6 +204,18 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _rows(table: Path) -> int:
+    """Data rows in a study table (0 before it exists)."""
+    try:
+        return max(0, len(table.read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -217,23 +229,39 @@ def test_ctrl_c_is_one_line_and_workers_die_with_a_killed_parent(tmp_path: Path)
     import sys
     import time
 
-    args = [sys.executable, "-m", "flexsim", "mismatch", "--samples", "200", "--quick",
+    # 5000 samples of about 0.25 s each: an interrupt that waited for the queued samples (the
+    # process pool's own exit does) would not end within the timeout below
+    args = [sys.executable, "-m", "flexsim", "mismatch", "--samples", "5000", "--quick",
             "--workers", "2", "--cases", "ptptom_elastic"]  # fmt: skip
     for sig in (signal.SIGINT, signal.SIGKILL):
         out = tmp_path / sig.name
-        proc = subprocess.Popen([*args, "--out", str(out)], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)  # fmt: skip
-        deadline, workers = time.monotonic() + 120, []
-        while time.monotonic() < deadline and len(workers) < 2:
-            time.sleep(0.5)
-            workers = [c for c in _children(proc.pid) if "spawn_main" in
-                       Path(f"/proc/{c}/cmdline").read_text(errors="replace")]  # fmt: skip
-        assert len(workers) >= 2, "the pool did not start"
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=120)
+        table = out / "mismatch" / "table.csv"
+        log = tmp_path / f"{sig.name}.err"
+        with open(log, "w") as err_file:
+            # a runner started in the background (SIGINT ignored, which children inherit) must
+            # not turn Ctrl-C into a no-op for the command under test
+            proc = subprocess.Popen([*args, "--out", str(out)], stdout=subprocess.DEVNULL,
+                                    stderr=err_file, preexec_fn=_default_sigint)  # fmt: skip
+        try:
+            deadline, workers = time.monotonic() + 180, []
+            # interrupted once samples finish, so the test sees that the finished ones stay
+            while time.monotonic() < deadline and (len(workers) < 2 or _rows(table) < 2):
+                time.sleep(0.5)
+                if len(workers) < 2:
+                    workers = [c for c in _children(proc.pid) if "spawn_main" in
+                               Path(f"/proc/{c}/cmdline").read_text(errors="replace")]  # fmt: skip
+            assert len(workers) >= 2 and _rows(table) >= 2, "the pool did not start"
+            seen = _rows(table)
+            proc.send_signal(sig)
+            proc.wait(timeout=90)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        err = log.read_text()
         if sig == signal.SIGINT:
-            assert proc.returncode == 130 and "Traceback" not in err
-            assert err.strip().splitlines()[-1].startswith("flexsim: interrupted")
+            assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
+            assert err.strip().splitlines()[-1].startswith("flexsim: interrupted"), err[-2000:]
+            assert seen <= _rows(table) < 5000
         end = time.monotonic() + 60  # a worker still starting up exits once it has
         while time.monotonic() < end and any(_alive(w) for w in workers):
             time.sleep(0.2)
