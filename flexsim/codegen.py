@@ -12,6 +12,7 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import json
 import logging
 import os
 import shlex
@@ -26,7 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from flexsim.atomic import clean_stale
+from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.cache import cache_dir, discard, verify, write_checksum
 
 __all__ = [
@@ -99,7 +100,12 @@ def source_closure(*modules: str, root: Path | None = None) -> list[Path]:
     A cache key made of these files cannot go stale: a change to any code the cached object
     could depend on changes it."""
     base = Path(__file__).parent.parent if root is None else Path(root)
-    seen: dict[str, Path] = {}
+    return sorted(path for path, _ in _closure(modules, base).values())
+
+
+def _closure(modules: Sequence[str], base: Path) -> dict[str, tuple[Path, str]]:
+    """Module name -> (its file, the code digest of its source) over the closure."""
+    seen: dict[str, tuple[Path, str]] = {}
     todo = list(modules)
     while todo:
         name = todo.pop()
@@ -108,11 +114,12 @@ def source_closure(*modules: str, root: Path | None = None) -> list[Path]:
         path = _module_file(base, name)
         if path is None:
             continue
-        seen[name] = path
+        imports, code = _source_facts(path.read_text(), name, path.name == "__init__.py")
+        seen[name] = (path, code)
         parts = name.split(".")
         todo += [".".join(parts[:k]) for k in range(1, len(parts))]  # the packages above
-        todo += _imported(path, name)
-    return sorted(seen.values())
+        todo += imports
+    return seen
 
 
 def _module_file(base: Path, name: str) -> Path | None:
@@ -123,15 +130,33 @@ def _module_file(base: Path, name: str) -> Path | None:
     return None
 
 
-def _imported(path: Path, name: str) -> list[str]:
-    """Dotted names a module's source imports (``from a import b`` gives a and a.b)."""
-    return list(_imports_of(path.read_text(), name, path.name == "__init__.py"))
-
-
 @functools.lru_cache(maxsize=1024)
+def _source_facts(source: str, name: str, is_package: bool) -> tuple[tuple[str, ...], str]:
+    """(the dotted names a module's source imports, the SHA-256 of :func:`code_fingerprint`).
+
+    Parsing the closure's files took a quarter of a second of every planner command, so the
+    facts are kept per source text: in this process, and in the cache (``codegen/sources``,
+    one small file named by the hash of the text and the module's name): a text never seen
+    is parsed, an edited file is a new text."""
+    key = hashlib.sha256(f"{name}\0{int(is_package)}\0{source}".encode()).hexdigest()
+    memo = cache_dir("codegen") / "sources" / f"{key[:40]}.json"
+    try:
+        facts = json.loads(memo.read_text())
+        return tuple(facts["imports"]), str(facts["code"])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    imports = _imports_of(source, name, is_package)
+    code = hashlib.sha256(code_fingerprint(source).encode()).hexdigest()
+    try:
+        memo.parent.mkdir(mode=0o700, exist_ok=True)
+        atomic_write_text(memo, json.dumps({"imports": imports, "code": code}))
+    except OSError as e:  # a read-only cache parses again next time, nothing worse
+        log.debug("source facts not kept in %s: %s", memo, e)
+    return imports, code
+
+
 def _imports_of(source: str, name: str, is_package: bool) -> tuple[str, ...]:
-    # memoised on the source text itself: a cache key is asked for at every solve, and
-    # parsing the closure's ~60 files took 0.3-0.8 s each time
+    """Dotted names a module's source imports (``from a import b`` gives a and a.b)."""
     out: list[str] = []
     package = name if is_package else name.rpartition(".")[0]
     for node in ast.walk(ast.parse(source, name)):
@@ -149,17 +174,17 @@ def _imports_of(source: str, name: str, is_package: bool) -> tuple[str, ...]:
 
 def source_digest(*modules: str, root: Path | None = None) -> str:
     """SHA-256 of :func:`source_closure` of ``modules`` and the CasADi version: part of a cache
-    key. Each file counts by its path below the root and its code, the syntax tree without
-    docstrings (:func:`code_fingerprint`): editing a comment or a docstring recompiles nothing."""
+    key. Each file counts by its path below the root and its code, the SHA-256 of its syntax tree
+    without docstrings (:func:`code_fingerprint`): editing a comment or a docstring recompiles
+    nothing."""
     base = Path(__file__).parent.parent if root is None else Path(root)
     h = hashlib.sha256(ca.CasadiMeta.version().encode())
-    for f in source_closure(*modules, root=base):
+    for f, code in sorted(_closure(modules, base).values()):
         h.update(f.relative_to(base).as_posix().encode())
-        h.update(code_fingerprint(f.read_text()).encode())
+        h.update(code.encode())
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=1024)
 def code_fingerprint(source: str) -> str:
     """The code of a module's source, without comments, docstrings or layout (its syntax tree
     with every docstring removed, dumped without positions; memoised on the text)."""

@@ -28,6 +28,7 @@ the time derivatives taken exactly by :mod:`flexsim.symbolic`.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -37,7 +38,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.codegen import MappedEvaluator, compile_function
+from flexsim.codegen import MappedEvaluator, cached_library, source_digest
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, with_overrides
 from flexsim.symbolic import time_derivatives
@@ -270,6 +271,24 @@ class ReducedModel:
             self._shared[name] = build()
         return self._shared[name]
 
+    def _compiled(self, name: str, build: Callable[[], ca.Function]) -> MappedEvaluator:
+        """The payload-parametric function ``name`` (what ``build`` returns) compiled to C,
+        found by a key of what it depends on (this robot's values but its payload, limits and
+        line, the model's arrays, the source of this module and what it imports): a cached
+        library loads without building the symbolic model, which took 0.3 s of every command."""
+
+        def load() -> MappedEvaluator:
+            robot = self.params.digest(without=("limits.", "payload.", "path.start", "path.end"))
+            arrays = [self.K, self.M_M, self.friction_viscous, self.friction_coulomb]
+            h = hashlib.sha256(f"{name}|{robot}|{source_digest(__name__)}".encode())
+            for a in arrays:
+                h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+            lib = cached_library(f"reduced_{name}", h.hexdigest(), [name],
+                                 lambda: [build()], enabled=self.compiled)  # fmt: skip
+            return MappedEvaluator(lib[name])
+
+        return self._parametric(f"{name}_compiled", load)
+
     @property
     def parametric(self) -> dict[str, ca.Function]:
         """CasADi functions (SX) with the payload theta (2,) as their last input: ``flat``
@@ -370,8 +389,7 @@ class ReducedModel:
     def flat_compiled(self) -> MappedEvaluator:
         """The payload-parametric flatness map compiled to C (cached on disk, see
         :mod:`flexsim.codegen`; one library for every payload)."""
-        return self._parametric("flat_compiled", lambda: MappedEvaluator(
-            compile_function(self.parametric["flat"], enabled=self.compiled)))  # fmt: skip
+        return self._compiled("flat", lambda: self.parametric["flat"])
 
     def _theta_rows(self, n: int) -> FloatArray:
         return np.ascontiguousarray(np.broadcast_to(self.payload, (n, 2)))
@@ -380,8 +398,7 @@ class ReducedModel:
     def imu_compiled(self) -> MappedEvaluator:
         """The IMU kinematics of :meth:`imu` compiled to C (cached on disk; the same for every
         payload)."""
-        return self._parametric("imu_compiled", lambda: MappedEvaluator(
-            compile_function(self._imu_function(), enabled=self.compiled)))  # fmt: skip
+        return self._compiled("imu", self._imu_function)
 
     def _imu_function(self) -> ca.Function:
         kin = self.kinematics
@@ -451,8 +468,7 @@ class ReducedModel:
 
     @property
     def _elbow_correction_compiled(self) -> MappedEvaluator:
-        return self._parametric("elbow_correction_compiled", lambda: MappedEvaluator(
-            compile_function(self.elbow_correction, enabled=self.compiled)))  # fmt: skip
+        return self._compiled("elbow_correction", lambda: self.elbow_correction)
 
     def imu(
         self,
@@ -489,8 +505,7 @@ class ReducedModel:
 
     @property
     def _gravity_compiled(self) -> MappedEvaluator:
-        return self._parametric("gravity_compiled", lambda: MappedEvaluator(
-            compile_function(self.parametric["Q_G"], enabled=self.compiled)))  # fmt: skip
+        return self._compiled("Q_G", lambda: self.parametric["Q_G"])
 
     def static_torque(self, q_A: ArrayLike) -> FloatArray:
         """Q_A that holds q_A (n, 3) at rest: eq. (14) with dq_A = ddq_A = 0, Q_A = -Q_G,A(q_A)

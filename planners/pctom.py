@@ -33,7 +33,7 @@ def check_static_feasibility(
     violates a bound in ``names`` (gravity alone): names the axis and sigma."""
     sigma = np.linspace(0.0, 1.0, 401)
     q = model.kinematics.ik(path.points(sigma))
-    Q_static = np.array([-model.gravity_torque(qi) for qi in q])
+    Q_static = model.static_torque(q)
     checks = [("Q_M_motor", Q_static / model.params.drives.gear_ratio, limits["Q_M_motor"])]
     if "Q_A" in names:
         checks.append(("Q_A", Q_static, limits["Q_A"]))

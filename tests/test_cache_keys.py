@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 import flexsim
+from flexsim import codegen
 from flexsim.codegen import source_closure, source_digest
 
 POINT_ROWS = ("flexsim.planners.points", "flexsim.planners.problems")
@@ -77,3 +78,29 @@ def test_every_file_of_the_closure_changes_the_key(tree: Path, modules: tuple[st
         assert source_digest(*modules, root=tree) == base
     finally:
         outside.write_bytes(original)
+
+
+def test_the_parsed_sources_kept_in_the_cache_give_the_same_key(
+    tree: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each file's imports and code digest are kept in the cache by the hash of its text: a
+    new process computes the same key from them without parsing, and a kept file that does
+    not read back is parsed again, never trusted."""
+    monkeypatch.setenv("FLEXSIM_CACHE", str(tmp_path / "cache"))
+    codegen._source_facts.cache_clear()
+    first = source_digest(*POINT_ROWS, root=tree)
+    kept = sorted((tmp_path / "cache" / "codegen" / "sources").glob("*.json"))
+    assert len(kept) == len(source_closure(*POINT_ROWS, root=tree))
+    codegen._source_facts.cache_clear()  # a new process: only the files in the cache
+
+    def no_parse(*args: object) -> None:
+        raise AssertionError("parsed a source the cache holds")
+
+    with monkeypatch.context() as m:
+        m.setattr(codegen, "_imports_of", no_parse)
+        m.setattr(codegen, "code_fingerprint", no_parse)
+        assert source_digest(*POINT_ROWS, root=tree) == first
+    kept[0].write_text("{torn")
+    codegen._source_facts.cache_clear()
+    assert source_digest(*POINT_ROWS, root=tree) == first
+    assert kept[0].read_text().startswith('{"imports"')

@@ -157,7 +157,7 @@ def test_the_command_line_says_it_rebuilds_a_damaged_library(tmp_path: Path) -> 
     out = tmp_path / "p.npz"
     cmd = [sys.executable, "-m", "flexsim", "plan", "poly", "--out", str(out), "-q"]
     assert subprocess.run(cmd, env=env, capture_output=True, timeout=120).returncode == 0
-    (flat,) = (tmp_path / "codegen").glob("flat_*.so")
+    (flat,) = (tmp_path / "codegen").glob("reduced_flat_*.so")
     flat.write_bytes(flat.read_bytes()[:1000])
     res = subprocess.run(cmd[:-1], env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr

@@ -230,6 +230,32 @@ def test_repeated_rows_are_evaluated_once_with_the_same_result(
         model.imu(zr[0], zr[1, :3], zr[2])
 
 
+def test_a_cached_flat_map_loads_without_the_symbolic_model(
+    params: RobotParams, line: Path
+) -> None:
+    """A new model of the same robot (as in a new process) loads the compiled maps by their
+    key, without building the symbolic model, and gives exactly the first model's numbers;
+    another K is another library (the key holds the model's arrays), and the uncompiled map
+    agrees with the compiled one."""
+    z = _reference(line).flat_output(np.linspace(0.0, 0.5, 9))
+    first = build_reduced_model(params)
+    ref = first.flat_outputs(z)
+    again = build_reduced_model(params)
+    out = again.flat_outputs(z)
+    q = z[0]
+    np.testing.assert_array_equal(again.static_torque(q), first.static_torque(q))
+    assert "parametric" not in again._shared
+    for k, v in ref.items():
+        np.testing.assert_array_equal(out[k], v)
+    stiffer = build_reduced_model(params, K=2.0 * np.asarray(first.K))
+    # half the wind-up of axes 2 and 3 (axis 1 adds the beams' deflection, not K's)
+    wind_up = (stiffer.flat_outputs(z)["q_M"] - z[0])[:, 1:]
+    np.testing.assert_allclose(wind_up, 0.5 * (ref["q_M"] - z[0])[:, 1:], rtol=1e-9, atol=1e-15)
+    vm = build_reduced_model(params, compiled=False).flat_outputs(z)
+    for k, v in ref.items():
+        np.testing.assert_allclose(vm[k], v, rtol=1e-12, atol=1e-9 * np.abs(v).max())
+
+
 def test_static_torque_is_the_flat_map_at_rest(model: ReducedModel, line: Path) -> None:
     q = model.kinematics.ik(line.points(np.linspace(0.0, 1.0, 7)))
     z = np.stack([q, *np.zeros((4, 7, 3))])
