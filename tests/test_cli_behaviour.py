@@ -69,6 +69,19 @@ def test_global_options_after_the_command(tmp_path: Path) -> None:
     assert "t_e = " in quiet.stdout and f"wrote {out}" in quiet.stdout  # the result stays
 
 
+def test_plan_says_which_bounds_it_planned_with(tmp_path: Path) -> None:
+    from flexsim.trajectory import Trajectory
+
+    out = tmp_path / "p.npz"
+    for problem in ("pctom", "ptptom"):
+        res = _cli("plan", problem, "--grid", "20", "--no-elastic-limits", "--out", str(out))
+        assert res.returncode == 0, res.stderr
+        assert f"{problem.upper()} without the elastic bounds" in res.stdout, res.stdout
+        assert Trajectory.load(out).meta["elastic_limits"] is False
+    res = _cli("plan", "pctom", "--grid", "20", "--out", str(out))
+    assert "PCTOM with the elastic bounds" in res.stdout, res.stdout
+
+
 def test_exit_codes_and_no_output_on_failure(tmp_path: Path) -> None:
     plan = tmp_path / "plan.npz"
     res = _cli("plan", "pctom", "--grid", "20", "--limit", "Q_A=1", "--out", str(plan))

@@ -97,6 +97,9 @@ def _parse_limits(items: Sequence[str]) -> dict[str, list[float]]:
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise ValueError(f"--limit must be NAME=VALUE or NAME=V1,V2,V3, got {item!r}")
+        if name.strip() in out:
+            raise ValueError(f"--limit {name.strip()} is given twice ({items!r}); give each "
+                             "bound once")  # fmt: skip
         try:
             out[name.strip()] = [float(v) for v in value.split(",")]
         except ValueError:
@@ -167,7 +170,7 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
         return 0
     worst = max(summary["violations_pct"].items(), key=lambda kv: kv[1])
     print(
-        f"{args.planner.upper()} {'with' if opts.elastic_limits else 'without'} the elastic "
+        f"{args.planner.upper()} {'with' if res.options.elastic_limits else 'without'} the elastic "
         f"bounds, N = {summary['N']}: t_e = {res.t_e:.4f} s ({res.status.value}, "
         f"{res.iterations} IPOPT iterations, {res.build_s:.2f} s build + {res.solve_s:.2f} s "
         f"solve)"

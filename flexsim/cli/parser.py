@@ -282,8 +282,8 @@ def build_parser() -> argparse.ArgumentParser:
             action="append",
             default=[],
             metavar="NAME=VALUE",
-            help="replace a bound of the parameter file for this plan (repeatable; "
-            "one value or three per axis), names: Q_M_motor, dq_M, d3q_A, "
+            help="replace a bound of the parameter file for this plan (repeatable, each "
+            "name once; one value or three per axis), names: Q_M_motor, dq_M, d3q_A, "
             "Q_A, dQ_A, and ddQ_A (d2Q_A/dt2, none unless given)",
         )
         tp.add_argument(
