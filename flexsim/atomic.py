@@ -16,7 +16,14 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "atomic_write_text", "clean_stale", "jsonable", "pid_alive"]
+__all__ = [
+    "atomic_write",
+    "atomic_write_text",
+    "clean_stale",
+    "jsonable",
+    "pid_alive",
+    "temp_prefix",
+]
 
 
 def _umask() -> int:
@@ -29,11 +36,11 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
     """Call ``write(f)`` on a temporary binary file beside ``path``, flush it to the disk, then
     rename it to ``path`` (a power loss leaves the old file or the new one, never an empty one).
 
-    The temporary file is ``.<name>.<pid>.<random>.tmp``: :func:`clean_stale` removes the ones
-    a killed process left behind."""
+    The temporary file is ``.<name>.flexsim-<pid>-<random>.tmp`` (:func:`temp_prefix`):
+    :func:`clean_stale` removes the ones a killed process left behind."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.{os.getpid()}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=temp_prefix(p.name), suffix=".tmp")
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; results are for sharing
         with os.fdopen(fd, "wb") as f:
@@ -65,8 +72,16 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-#: the temporary files this package writes: atomic_write's and the rerun recordings' parts
-_TEMP = re.compile(r"^(?:\..+\.(\d+)\.[^.]+\.tmp|.+\.(\d+)\.part|\.build\.(\d+)\..+)$")
+#: the names of the temporary files and folders this package writes (:func:`temp_prefix`, then
+#: tempfile's random letters or none, then one of these suffixes); nothing else is ever removed
+_TEMP = re.compile(r"^\..+\.flexsim-(\d+)-[a-z0-9_]*\.(?:tmp|part|build)$")
+
+
+def temp_prefix(name: str) -> str:
+    """The start of the name of a temporary file (or folder) this process writes for ``name``:
+    hidden, with a marker and this process's id, so :func:`clean_stale` can tell it from any
+    file of the user's (a ``thesis.2024.part`` is not one) and from a running process's."""
+    return f".{name}.flexsim-{os.getpid()}-"
 
 
 def pid_alive(pid: int) -> bool:
@@ -88,11 +103,11 @@ def clean_stale(folder: str | os.PathLike[str]) -> list[Path]:
     root = Path(folder)
     if not root.is_dir():
         return removed
-    for f in list(root.rglob("*")):
+    for f in list(root.rglob(".*.flexsim-*")):
         m = _TEMP.match(f.name)
         if m is None or not f.exists():
             continue
-        pid = int(next(g for g in m.groups() if g))
+        pid = int(m.group(1))
         if pid == os.getpid() or pid_alive(pid):
             continue
         if f.is_dir():  # a compile's build folder

@@ -27,7 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale
+from flexsim.atomic import atomic_write_text, clean_stale, temp_prefix
 from flexsim.cache import cache_dir, discard, verify, write_checksum
 
 __all__ = [
@@ -321,7 +321,7 @@ def compile_in_background(src: str | Path, target: Path, opt: str = "-O1") -> bo
     if tries >= BACKGROUND_ATTEMPTS:
         return False
     if isinstance(src, str) and not pending.exists():
-        part = pending.with_name(f"{pending.name}.{os.getpid()}.part")
+        part = pending.with_name(f"{temp_prefix(pending.name)}.part")
         part.write_text(src)
         os.replace(part, pending)
     lock = target.parent / "background.lock"
@@ -388,7 +388,8 @@ def compile_library(
              cc, opt, lib.parent, extra=bar)  # fmt: skip
     try:
         clean_stale(lib.parent)  # build folders of killed compiles
-        with tempfile.TemporaryDirectory(dir=lib.parent, prefix=f".build.{os.getpid()}.") as tmp:
+        with tempfile.TemporaryDirectory(dir=lib.parent, prefix=temp_prefix(lib.name),
+                                         suffix=".build") as tmp:  # fmt: skip
             c_file = Path(tmp, f"{name}.c")
             c_file.write_text(src)
             out = Path(tmp, lib.name)

@@ -12,6 +12,7 @@ import os
 import tomllib
 import zipfile
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -103,17 +104,31 @@ def read_json(p: Path, what: str, error: type[ValueError]) -> Any:
                     f"{e.colno})") from None  # fmt: skip
 
 
-def check_output_file(path: str | Path, suffix: str, what: str) -> Path:
+def check_output_file(
+    path: str | Path, suffix: str, what: str, *, inputs: Sequence[str | Path] = ()
+) -> Path:
     """Check, before any work, that ``path`` can receive a ``suffix`` file: the suffix, not a
-    folder, its folder creatable and writable.
+    folder, not one of the command's ``inputs``, not inside flexsim's cache (where it would
+    replace a cached plan or library for every later run), its folder creatable and writable.
 
     Raises:
         ValueError: naming the path and what is wrong."""
+    from flexsim.cache import cache_root
+
     p = Path(path)
     if p.suffix != suffix:
         raise ValueError(f"{what} {p} must end in {suffix}")
     if p.is_dir():
         raise ValueError(f"{what} {p} is a folder; give a file name ending in {suffix}")
+    target = p.resolve()
+    for src in inputs:
+        if Path(src).resolve() == target:
+            raise ValueError(f"{what} {p} is the command's input {src}: writing it would "
+                             "replace the input; give another file name")  # fmt: skip
+    cache = cache_root().resolve()
+    if target.is_relative_to(cache):
+        raise ValueError(f"{what} {p} is inside flexsim's cache ({cache}), whose files only "
+                         "flexsim writes; give a file outside it")  # fmt: skip
     parent = p.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent

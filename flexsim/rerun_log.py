@@ -37,6 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
+from flexsim.atomic import temp_prefix
 from flexsim.kinematics import Kinematics
 from flexsim.mjcf import Robot
 from flexsim.params import RobotParams
@@ -172,8 +173,9 @@ def recording(
     spawn: bool = False,
     connect: str | None = None,
 ) -> Iterator[rr.RecordingStream]:
-    """A recording stream to a file (``path``, written as ``<path>.part`` and renamed when the
-    block ends without an error), a new viewer (``spawn``) and/or a running one (``connect``).
+    """A recording stream to a file (``path``, written as a hidden ``.part`` file beside it,
+    :func:`flexsim.atomic.temp_prefix`, and renamed when the block ends without an error), a
+    new viewer (``spawn``) and/or a running one (``connect``).
 
     Raises:
         ViewerUnavailableError: ``spawn`` without a display, or nothing listening at
@@ -193,7 +195,7 @@ def recording(
         sinks.append(rr.GrpcSink(connect))
     part = None
     if path is not None:
-        part = Path(f"{path}.{os.getpid()}.part")
+        part = Path(path).with_name(f"{temp_prefix(Path(path).name)}.part")
         part.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(part)))
     if not sinks:

@@ -131,17 +131,24 @@ def cached_plan(
     options = options or PlannerOptions()
     name = label or case
     say = progress or (lambda msg: log.info("%s", msg))
-    file = cache_dir("plans") / f"{name}-N{options.N}-{cache_key(model, case, options)[:20]}.npz"
+    key = cache_key(model, case, options)
+    file = cache_dir("plans") / f"{name}-N{options.N}-{key[:20]}.npz"
     if use_cache and file.exists():
         try:
             traj = Trajectory.load(file)
-            say(f"{name}: planned trajectory from the cache ({file})")
-            return traj, None
         except TrajectoryFileError as e:
             say(f"{name}: cache file unreadable ({e}); planning again")
+        else:
+            # the file holds the whole key it was saved under: another plan copied or written
+            # over it (a valid trajectory of another case or robot) is not taken for this one
+            if traj.meta.get("cache_key") == key and traj.meta.get("case") == name:
+                say(f"{name}: planned trajectory from the cache ({file})")
+                return traj, None
+            say(f"{name}: cache file {file} holds another plan (its key or case differs); "
+                "planning again")  # fmt: skip
     say(f"{name}: planning (N = {options.N})")
     res = plan_case(model, case, options, progress=say, warm_start=warm_start)
-    meta = {**res.trajectory.meta, **res.summary(), "case": name}
+    meta = {**res.trajectory.meta, **res.summary(), "case": name, "cache_key": key}
     traj = dataclasses.replace(res.trajectory, meta=meta)
     if use_cache:
         traj.save(file)

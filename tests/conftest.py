@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import pytest
 
@@ -47,3 +48,49 @@ def loaded_libraries(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
     monkeypatch.setattr(codegen.ca, "external", external)
     return loaded
+
+
+#: every process the tests start inherits this mark (children of children and orphans too),
+#: so the check after the last test finds what they left running
+SESSION_MARK = f"FLEXSIM_TEST_SESSION={os.getpid()}"
+os.environ["FLEXSIM_TEST_SESSION"] = str(os.getpid())
+
+
+def _left_running() -> list[str]:
+    """The command lines of the processes, other than this one, that carry this session's
+    mark (Linux: read from /proc); multiprocessing's resource tracker belongs to this
+    interpreter and ends with it."""
+    from pathlib import Path as _P
+
+    mark = SESSION_MARK.encode() + b"\0"
+    out = []
+    for proc in _P("/proc").glob("[0-9]*"):
+        if int(proc.name) == os.getpid():
+            continue
+        try:
+            if mark not in proc.joinpath("environ").read_bytes():
+                continue
+            state = proc.joinpath("stat").read_text().rsplit(")", 1)[1].split()[0]
+            cmd = proc.joinpath("cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if state != "Z" and "multiprocessing.resource_tracker" not in cmd:
+            out.append(cmd)
+    return out
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_left_behind() -> Iterator[None]:
+    """The suite leaves no process running: a viewer, a pool worker or a command a test
+    started is ended by that test (checked once, after the last test, with a grace period for
+    processes on their way out)."""
+    import sys
+    import time
+
+    yield
+    if not sys.platform.startswith("linux"):
+        return
+    deadline = time.monotonic() + 10.0
+    while (left := _left_running()) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not left, f"the tests left processes running: {left}"

@@ -89,7 +89,8 @@ def test_bad_input(case: dict[str, Any], good: dict[str, Path], tmp_path: Path) 
     _make(case["make"], tmp_path, good)
     args = [a.replace("{dir}", str(tmp_path)).replace("{poly}", str(good["poly"]))
             for a in case["args"]]  # fmt: skip
-    env = {**os.environ, **case.get("env", {})}
+    env = {**os.environ, **{k: v.replace("{dir}", str(tmp_path))
+                            for k, v in case.get("env", {}).items()}}  # fmt: skip
     res = _cli(*args, env=env)
     assert res.returncode == case["exit"], (res.returncode, res.stderr)
     assert "Traceback" not in res.stderr

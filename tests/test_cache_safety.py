@@ -121,20 +121,57 @@ def test_a_damaged_plan_is_planned_again(tmp_path: Path, monkeypatch: pytest.Mon
         again, res = cached_plan(model, "ptptom_elastic", opts, progress=said.append)
         assert res is not None and again.duration == pytest.approx(traj.duration)
         assert any("planning again" in m for m in said)
+    # a valid plan of another case copied over the file is not taken for this one
+    _, res = cached_plan(model, "pctom_elastic", opts)
+    assert res is not None
+    (other,) = (p for p in (tmp_path / "plans").glob("*.npz") if p != plan)
+    plan.write_bytes(other.read_bytes())
+    said.clear()
+    again, res = cached_plan(model, "ptptom_elastic", opts, progress=said.append)
+    assert res is not None and again.meta["case"] == "ptptom_elastic"
+    assert again.duration == pytest.approx(traj.duration)
+    assert any("holds another plan" in m for m in said), said
+    hit, res = cached_plan(model, "ptptom_elastic", opts)
+    assert res is None and hit.duration == pytest.approx(traj.duration)
 
 
 def test_stale_temporary_files_of_killed_runs_are_removed(tmp_path: Path) -> None:
+    """Only what this package names as its temporary files: a user's files that look like
+    temporary ones (a number before ``.part``, a hidden ``.tmp``) stay."""
+    import flexsim.atomic as atomic
+    from flexsim.atomic import temp_prefix
+    from flexsim.rerun_log import recording
+
     dead = 2**22 + 12345  # no such process
-    left = [tmp_path / f".summary.json.{dead}.abc123.tmp", tmp_path / f"r.rrd.{dead}.part"]
-    build = tmp_path / f".build.{dead}.xyz"
+    left = [tmp_path / f".summary.json.flexsim-{dead}-abc123.tmp",
+            tmp_path / "runs" / f".r.rrd.flexsim-{dead}-.part"]  # fmt: skip
+    build = tmp_path / f".lib.so.flexsim-{dead}-xyz_1.build"
     build.mkdir()
     (build / "a.c").write_text("int x;")
-    mine = tmp_path / f".fig.png.{os.getpid()}.q.tmp"
-    for f in [*left, mine]:
+    mine = tmp_path / f"{temp_prefix('fig.png')}q.tmp"
+    users = [tmp_path / "notes" / "thesis.2024.part", tmp_path / f".summary.json.{dead}.abc.tmp",
+             tmp_path / f"data.{dead}.part", tmp_path / f".build.{dead}.x"]  # fmt: skip
+    for f in [*left, mine, *users]:
+        f.parent.mkdir(exist_ok=True)
         f.write_text("partial")
     removed = clean_stale(tmp_path)
     assert set(removed) == {*left, build}
-    assert mine.exists() and not any(f.exists() for f in left) and not build.exists()
+    assert mine.exists() and all(f.exists() for f in users)
+    assert not any(f.exists() for f in left) and not build.exists()
+    # what the writers name their temporary files is what the clean-up knows
+    seen: list[str] = []
+    real = os.replace
+
+    def spy(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        seen.append(Path(src).name)
+        real(src, dst)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(atomic.os, "replace", spy)
+        atomic.atomic_write_text(tmp_path / "s.json", "{}")
+        with recording("t", tmp_path / "rec" / "r.rrd"):
+            pass
+    assert len(seen) == 2 and all(atomic._TEMP.match(n) for n in seen), seen
 
 
 def test_cached_library_hits_are_checked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -153,11 +190,11 @@ def test_cached_library_hits_are_checked(tmp_path: Path, monkeypatch: pytest.Mon
 
 
 def test_the_command_line_says_it_rebuilds_a_damaged_library(tmp_path: Path) -> None:
-    env = {**os.environ, "FLEXSIM_CACHE": str(tmp_path)}
+    env = {**os.environ, "FLEXSIM_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "p.npz"
     cmd = [sys.executable, "-m", "flexsim", "plan", "poly", "--out", str(out), "-q"]
     assert subprocess.run(cmd, env=env, capture_output=True, timeout=120).returncode == 0
-    (flat,) = (tmp_path / "codegen").glob("reduced_flat_*.so")
+    (flat,) = (tmp_path / "cache" / "codegen").glob("reduced_flat_*.so")
     flat.write_bytes(flat.read_bytes()[:1000])
     res = subprocess.run(cmd[:-1], env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -145,8 +146,11 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    # its own process group: `python -m rerun` starts the viewer binary as a child, which a
+    # terminate() of the wrapper alone would leave running
     server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-grpc", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # fmt: skip
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
@@ -163,7 +167,7 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
         assert res.returncode == 0, res.stderr
         assert json.loads(res.stdout)["rrd"] is None  # streamed, no file asked for
     finally:
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
 
 
@@ -180,8 +184,11 @@ def test_cache_info_and_clear(tmp_path: Path) -> None:
     assert data["parts"]["plans"]["files"] == 1 and data["parts"]["plans"]["bytes"] == 1000
     job = data["background_compile"]
     assert job["running"] and job["pid"] == os.getpid() and job["pending"] == ["big-O1.c"]
+    (plans / "gone.npz").symlink_to(tmp_path / "nowhere.npz")  # a dangling link
     res = _cli("cache", "clear", "--plans", env=env)
-    assert res.returncode == 0 and not (plans / "a.npz").exists() and (code / "lib.so").exists()
+    assert res.returncode == 0, res.stderr
+    assert not (plans / "a.npz").exists() and (code / "lib.so").exists()
+    assert not (plans / "gone.npz").is_symlink()
     res = _cli("cache", "clear", env=env)
     assert res.returncode == 0 and "is running" in res.stderr
     assert not (code / "lib.so").exists()

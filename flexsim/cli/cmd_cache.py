@@ -86,7 +86,9 @@ def clear(args: argparse.Namespace, report: Reporter) -> int:
         for p in sorted(folder.rglob("*"), reverse=True):
             if p in keep or any(p in k.parents for k in keep):
                 continue
-            if p.is_file() or p.is_symlink():
+            if p.is_symlink():  # the link itself, never what it points to (if anything)
+                p.unlink()
+            elif p.is_file():
                 freed += p.stat().st_size
                 p.unlink()
             elif p.is_dir():

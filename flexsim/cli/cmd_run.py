@@ -34,9 +34,9 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.trajectory import Trajectory, TrajectoryFileError, check_trajectory
 
     # everything that could fail after minutes of simulation is checked first
-    check_output_file(args.out, ".npz", "--out")
+    check_output_file(args.out, ".npz", "--out", inputs=[args.trajectory])
     if args.rrd is not None:
-        check_output_file(args.rrd, ".rrd", "--rrd")
+        check_output_file(args.rrd, ".rrd", "--rrd", inputs=[args.trajectory, args.out])
     if args.plant == "reduced" and args.payload is not None:
         raise ValueError("--payload changes the simulated MJCF robot, and --plant reduced "
                          "simulates the reduced model; give the payload in a parameter file "
