@@ -8,7 +8,9 @@ and run logs (``.npz``), study configs (JSON). Nothing is unpickled: ``.npz`` fi
 from __future__ import annotations
 
 import json
+import math
 import os
+import stat
 import tomllib
 import zipfile
 import zlib
@@ -24,24 +26,74 @@ __all__ = ["check_output_file", "read_json", "read_npz", "read_toml"]
 TEXT_KEYS = ("meta", "chain_variable")
 
 
-def _raw(p: Path, what: str, error: type[ValueError]) -> bytes:
-    if not p.exists():
-        raise error(f"{what} file {p} does not exist")
-    if p.is_dir():
+#: the largest input file of each kind read [bytes]: a parameter file, spec or config is a few
+#: kB; a trajectory or run log at the sample limit (1e6 samples) a few hundred MB
+MAX_TEXT_BYTES = 16 * 2**20
+MAX_NPZ_BYTES = 4 * 2**30
+
+
+def _raw(p: Path, what: str, error: type[ValueError], limit: int = MAX_TEXT_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes: a FIFO or a device (which could
+    block or never end, ``/dev/zero``) is refused before anything is read."""
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise error(f"{what} file {p} does not exist") from None
+    except OSError as e:
+        raise error(f"{what} file {p} cannot be read: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
         raise error(f"{what} file {p} is a directory")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{what} file {p} is not a regular file (a pipe, a socket or a device); "
+                    "give a file")  # fmt: skip
+    if st.st_size > limit:
+        raise error(f"{what} file {p} has {st.st_size:,} bytes, more than the {limit:,} a "
+                    f"{what} file may have")  # fmt: skip
     try:
         return p.read_bytes()
     except OSError as e:
         raise error(f"{what} file {p} cannot be read: {e.strerror or e}") from None
 
 
-def read_npz(p: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
-    """Every array of an ``.npz`` file, text members as numpy strings, all others numeric.
+def _check_members(p: Path, what: str, error: type[ValueError], max_rows: int | None) -> None:
+    """Each ``.npz`` member's array header against its size in the archive and ``max_rows``,
+    before any array is allocated: a header that claims more data than its member holds (which
+    would allocate gigabytes), more rows than the kind allows, or members that inflate beyond
+    :data:`MAX_NPZ_BYTES` are refused."""
+    with zipfile.ZipFile(p) as z:
+        infos = z.infolist()
+        total = sum(i.file_size for i in infos)
+        if total > MAX_NPZ_BYTES:
+            raise error(f"{what} file {p} inflates to {total:,} bytes, more than the "
+                        f"{MAX_NPZ_BYTES:,} a {what} file may hold")  # fmt: skip
+        for info in infos:
+            with z.open(info) as f:
+                fmt = np.lib.format
+                version = fmt.read_magic(f)
+                read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                shape, _, dtype = read(f)
+                need = f.tell() + math.prod(shape) * dtype.itemsize
+            if dtype.hasobject:
+                continue  # refused by the reader, with its own message
+            name = info.filename.removesuffix(".npy")
+            if need > info.file_size:
+                raise error(f"{what} file {p}: member '{name}' claims shape {shape} of {dtype} "
+                            f"({need:,} bytes) but holds {info.file_size:,}")  # fmt: skip
+            if max_rows is not None and shape and shape[0] > max_rows:
+                raise error(f"{what} file {p}: member '{name}' has {shape[0]:,} rows, more than "
+                            f"the {max_rows:,} a {what} may have")  # fmt: skip
+
+
+def read_npz(
+    p: Path, what: str, error: type[ValueError], *, max_rows: int | None = None
+) -> dict[str, Any]:
+    """Every array of an ``.npz`` file, text members as numpy strings, all others numeric; with
+    ``max_rows`` no member may have more rows (checked before any array is read).
 
     Raises:
         error: the file is missing, empty, not an ``.npz`` archive (a ``.npy`` array, text),
             cut short or damaged, or a member holds objects, strings or a bad array."""
-    data = _raw(p, what, error)
+    data = _raw(p, what, error, MAX_NPZ_BYTES)
     if not data:
         raise error(f"{what} file {p} is empty")
     if data[:6] == b"\x93NUMPY":
@@ -51,6 +103,7 @@ def read_npz(p: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     key = "?"
     try:
+        _check_members(p, what, error, max_rows)
         with np.load(p, allow_pickle=False) as npz:
             for key in npz.files:
                 out[key] = npz[key]
@@ -85,6 +138,8 @@ def read_toml(p: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise error(f"{what} file {p} is not valid TOML: {e}") from None
+    except RecursionError:
+        raise error(f"{what} file {p} nests its arrays or tables too deeply to read") from None
 
 
 def read_json(p: Path, what: str, error: type[ValueError]) -> Any:
@@ -97,6 +152,8 @@ def read_json(p: Path, what: str, error: type[ValueError]) -> Any:
         raise error(f"{what} file {p} is empty")
     try:
         return json.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise error(f"{what} file {p} nests its arrays or objects too deeply to read") from None
     except UnicodeDecodeError as e:
         raise error(f"{what} file {p} is not UTF-8 text (byte {e.start})") from None
     except json.JSONDecodeError as e:

@@ -224,7 +224,7 @@ class Trajectory:
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:
         """Read a trajectory file; :class:`TrajectoryFileError` names a missing key or bad shape."""
         p = Path(path)
-        files = read_npz(p, "trajectory", TrajectoryFileError)
+        files = read_npz(p, "trajectory", TrajectoryFileError, max_rows=MAX_SAMPLES)
         missing = [k for k in ("t", *REQUIRED_FIELDS) if k not in files]
         if missing:
             raise TrajectoryFileError(f"{p}: missing key(s) {missing}")

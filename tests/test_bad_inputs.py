@@ -44,6 +44,12 @@ def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
     if spec.get("folder"):
         target.mkdir(parents=True, exist_ok=True)
         return
+    if spec.get("fifo"):  # a reader that opened it would wait for a writer forever
+        os.mkfifo(target)
+        return
+    if "nested" in spec:  # a TOML value of arrays nested that deep
+        target.write_text("x = " + "[" * spec["nested"] + "]" * spec["nested"] + "\n")
+        return
     if "text" in spec:
         target.write_text(spec["text"])
         return
@@ -75,6 +81,15 @@ def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
     if "scale_key" in spec:
         k, factor = spec["scale_key"]
         arrays[k] = arrays[k] * factor
+    if "claim" in spec:  # a member whose header claims more rows than it holds
+        k, rows = spec["claim"]
+        _save_claiming(target, arrays, k, (rows, *arrays[k].shape[1:]))
+        return
+    if "rows" in spec:  # a member with that many rows (zeros, compressed: a small file)
+        k, rows = spec["rows"]
+        arrays[k] = np.zeros((rows, *arrays[k].shape[1:]))
+        np.savez_compressed(target, **arrays)
+        return
     if "rest_for" in spec:  # consistent (at rest), just long
         keep = {k: v for k, v in arrays.items() if k == "meta" or (v.ndim == 2 and k != "chain_u")}
         pose = ("meta", "q_A", "q_M", "Q_M", "Q_A", "tcp")  # the rest are derivatives: zero
@@ -82,6 +97,26 @@ def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
                   for k, v in keep.items()}  # fmt: skip
         arrays["t"] = np.array([0.0, spec["rest_for"]])
     np.savez(target, **arrays)
+
+
+def _save_claiming(
+    target: Path, arrays: dict[str, np.ndarray], key: str, shape: tuple[int, ...]
+) -> None:
+    """``arrays`` as an .npz whose member ``key`` keeps its data under a header of ``shape``."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(target, "w") as z:
+        for k, v in arrays.items():
+            buf = io.BytesIO()
+            if k == key:
+                header = {"descr": np.lib.format.dtype_to_descr(v.dtype),
+                          "fortran_order": False, "shape": shape}  # fmt: skip
+                np.lib.format.write_array_header_1_0(buf, header)
+                buf.write(np.ascontiguousarray(v).tobytes())
+            else:
+                np.save(buf, v)
+            z.writestr(f"{k}.npy", buf.getvalue())
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c["name"] for c in CASES])
