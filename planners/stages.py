@@ -37,6 +37,10 @@ IntArray = NDArray[np.int64]
 #: relative frequency error of a plan's shaper below which :func:`solve_shaped` stops (ZVD and EI
 #: leave < 0.2 % of a mode's excitation at 1 % off; the modes move by 30 % along the path)
 SHAPER_FREQUENCY_TOLERANCE = 1e-2
+#: the largest relative frequency error of a plan's shaper that a plan is given with: beyond it
+#: the grid cannot carry the shaper asked for (a ZVD 10 % off leaves about 15 % of a mode's
+#: excitation), and the plan is refused with the frequencies the grid can carry
+SHAPER_FREQUENCY_LIMIT = 0.1
 #: how far :func:`solve_shaped` may move the grid size from the one asked for (fraction of N)
 SHAPER_GRID_RANGE = 0.1
 
@@ -57,6 +61,23 @@ def _shaper_grid(shaper: Shaper, T: float, N: int,
         round(shaper.frequency_error(shaper.quantized(T / n)[0]), 6), abs(n - N)))  # fmt: skip
     q, shifts = shaper.quantized(T / best)
     return best, q, shifts
+
+
+def _check_carried(shaper: Shaper, used: Shaper, h: float) -> None:
+    """Raise ValueError when ``used`` (``shaper`` on a grid of interval h) is more than
+    :data:`SHAPER_FREQUENCY_LIMIT` off the frequencies asked for, naming what the grid carries
+    (a half period of at least 5 intervals keeps the rounding error within 10 %)."""
+    err = shaper.frequency_error(used)
+    if err <= SHAPER_FREQUENCY_LIMIT:
+        return
+    asked = ", ".join(f"{f:g}" for _, f, _ in shaper.modes)
+    got = ", ".join(f"{f:.4g}" for _, f, _ in used.modes)
+    raise ValueError(
+        f"the shaper's frequency {asked} Hz cannot be carried by the plan's grid (interval "
+        f"{h * 1e3:.3g} ms): its delays round to {got} Hz, {100 * err:.0f} % off (limit "
+        f"{100 * SHAPER_FREQUENCY_LIMIT:.0f} %); give frequencies up to about {0.1 / h:.0f} Hz "
+        "or a finer --grid"
+    )
 
 
 def _spread(shaper: Shaper, T: float, N: int, spread: float) -> float:
@@ -140,6 +161,7 @@ def solve_shaped(
     else:
         T_q, total["iterations"] = _duration_estimate(problem, model, options, T_guess, progress)
         N, q, shifts = _shaper_grid(shaper, T_q, options.N)
+        _check_carried(shaper, q, T_q / N)
     total["build_s"] += time.perf_counter() - t0  # the estimate counts as set-up
     h_q = T_q / N  # the interval q was quantized on
     initial: ChainSpline | None = None
@@ -165,6 +187,7 @@ def solve_shaped(
         if N_next == N:
             break
         N, initial, ws, T_q = N_next, info.unshaped, None, T_u
+    _check_carried(shaper, used, T_u / N)
     solution = {
         **info.solution,
         "shaper_grid": {
