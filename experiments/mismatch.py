@@ -32,7 +32,7 @@ from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.experiments.study_exec import check_scheduler, execute
+from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
@@ -318,6 +318,7 @@ def run_study(
     workers: int | None = None,
     scheduler: str | None = None,
     security: Any = None,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
     progress: Callable[[str], None] | None = None,
 ) -> Path:
     """Run (or complete) the study in ``folder``; returns the table's path (``table.csv``).
@@ -379,7 +380,8 @@ def run_study(
 
     with steps(progress, "mismatch samples", len(tasks)) as advance:
         for rows in execute(tasks, run_sample, trajectories, failed_rows, workers=n_workers,
-                            scheduler=scheduler, security=security):  # fmt: skip
+                            scheduler=scheduler, security=security,
+                            connect_timeout=connect_timeout):  # fmt: skip
             append_rows(table, rows, columns)
             failed = sum(1 for r in rows if r["error"])
             advance(f"sample {rows[0]['sample']}"

@@ -16,6 +16,7 @@ drops the queued tasks and ends the workers at once; they die with the parent on
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing
 import os
 import signal
@@ -25,7 +26,7 @@ from typing import Any, Protocol
 
 from flexsim._exports import require
 
-__all__ = ["Task", "check_scheduler", "execute"]
+__all__ = ["CONNECT_TIMEOUT_S", "Task", "check_connect_timeout", "check_scheduler", "execute"]
 
 Rows = list[dict[str, Any]]
 
@@ -101,10 +102,16 @@ def _stopped_on_interrupt(ex: cf.ProcessPoolExecutor) -> Iterator[None]:
         ex.shutdown(wait=True)
 
 
+#: how long a study waits for its Dask scheduler to answer [s] (``--connect-timeout``)
+CONNECT_TIMEOUT_S = 10.0
+
+
 def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> None:
-    """Warn about a plain ``tcp://`` scheduler off this machine: whoever reaches its port runs
-    code on every worker (and in this process's results). ``tls://`` needs ``security``."""
-    import ipaddress
+    """Check a scheduler address before any work: ``tcp://host:port`` or ``tls://host:port``
+    with a port in 1-65535, ``tls://`` with ``security``; warn about every plain ``tcp://``
+    scheduler: whoever reaches its port runs code on every worker (and in this process's
+    results), and where it listens cannot be told from the address (a scheduler reached as
+    127.0.0.1 but started the default way listens on every interface)."""
     import urllib.parse
 
     u = urllib.parse.urlparse(address)
@@ -112,21 +119,30 @@ def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> 
         raise ValueError(
             f"scheduler address {address!r} must be tcp://host:port or tls://host:port"
         )
+    try:
+        port = u.port
+    except ValueError:
+        port = -1
+    if not u.hostname or port is None or not 0 < port < 65536:
+        raise ValueError(f"scheduler address {address!r} must be {u.scheme}://host:port with a "
+                         "host and a port in 1-65535")  # fmt: skip
     if u.scheme == "tls" and security is None:
         raise ValueError(
             f"a tls:// scheduler needs --tls-ca-file, --tls-cert and --tls-key ({address})"
         )
-    host = u.hostname or ""
-    try:
-        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        loopback = False
-    if u.scheme == "tcp" and not loopback:
+    if u.scheme == "tcp":
         say(
-            f"warning: the scheduler {address} is plain tcp:// off this machine: anyone who can "
-            "reach its port can run code on its workers; use tls:// with certificates "
-            "(--tls-ca-file, --tls-cert, --tls-key)"
+            f"warning: the scheduler {address} is plain tcp://: anyone who can reach its port "
+            "(on every interface it listens on, which the address does not tell) can run code "
+            "on its workers; use tls:// with certificates (--tls-ca-file, --tls-cert, --tls-key)"
         )
+
+
+def check_connect_timeout(seconds: float) -> float:
+    """``seconds`` if it is a finite time > 0, else ValueError naming it."""
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"--connect-timeout must be a time > 0 s, got {seconds}")
+    return seconds
 
 
 def execute(
@@ -138,14 +154,20 @@ def execute(
     workers: int,
     scheduler: str | None = None,
     security: Any = None,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
 ) -> Iterator[Rows]:
     """Yield each task's rows as it finishes (module doc). ``fn`` and ``failed`` must be
-    module-level functions (they are sent to the workers by name)."""
+    module-level functions (they are sent to the workers by name). A scheduler that does not
+    answer within ``connect_timeout`` seconds is an OSError naming it."""
     if scheduler is not None:
         distributed = require("distributed", "dask", "a Dask cluster (--scheduler)")
         Client, as_completed = distributed.Client, distributed.as_completed
-
-        with Client(scheduler, security=security) as client:
+        try:
+            client = Client(scheduler, security=security, timeout=connect_timeout)
+        except (OSError, TimeoutError) as e:
+            raise OSError(f"no Dask scheduler answered at {scheduler} within "
+                          f"{connect_timeout:g} s ({type(e).__name__}: {e})") from None  # fmt: skip
+        with client:
             scattered = client.scatter(shared, broadcast=True)
             futures = {client.submit(fn, t, scattered, pure=False): t for t in tasks}
             for fut in as_completed(futures):

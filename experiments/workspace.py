@@ -32,7 +32,7 @@ import numpy as np
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
-from flexsim.experiments.study_exec import check_scheduler, execute
+from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
 from flexsim.files import read_json
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
@@ -296,6 +296,7 @@ def run_workspace(
     workers: int | None = None,
     scheduler: str | None = None,
     security: Any = None,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
     progress: Callable[[str], None] | None = None,
 ) -> Path:
     """Run (or complete) the study in ``folder``; returns the table's path.
@@ -338,6 +339,7 @@ def run_workspace(
             workers=n_workers,
             scheduler=scheduler,
             security=security,
+            connect_timeout=connect_timeout,
         ):
             for row in rows:
                 run: RunLog | None = row.pop("_run", None)

@@ -187,7 +187,8 @@ def source_digest(*modules: str, root: Path | None = None) -> str:
 
 def code_fingerprint(source: str) -> str:
     """The code of a module's source, without comments, docstrings or layout (its syntax tree
-    with every docstring removed, dumped without positions; memoised on the text)."""
+    with every docstring removed, dumped without positions; its hash is kept per text by
+    :func:`_source_facts`)."""
     tree = ast.parse(source)
     for node in ast.walk(tree):
         body = getattr(node, "body", None)

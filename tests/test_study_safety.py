@@ -8,18 +8,16 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from flexsim.experiments import mismatch
-from flexsim.experiments.mismatch import (
-    StudyConfig,
-    StudyMismatchError,
-    check_scheduler,
-    run_study,
-)
+from flexsim.experiments.mismatch import StudyConfig, StudyMismatchError, run_study
+from flexsim.experiments.study_exec import check_connect_timeout, check_scheduler, execute
 from flexsim.experiments.study_table import StudyTableError, read_rows
 from flexsim.params import ParameterError, load_params
 from flexsim.sampling import Perturbation
@@ -130,17 +128,49 @@ def test_a_dead_worker_fails_its_sample_and_the_study_goes_on(
     assert rows[0]["error"] == "" and rows[2]["error"] == ""
 
 
-def test_plain_tcp_off_this_machine_is_warned_and_tls_needs_certificates() -> None:
+def test_scheduler_addresses_are_checked_and_every_plain_tcp_is_warned() -> None:
     said: list[str] = []
-    check_scheduler("tcp://10.1.2.3:8786", None, said.append)
-    assert said and "anyone who can reach its port can run code" in said[0]
-    said.clear()
-    check_scheduler("tcp://127.0.0.1:8786", None, said.append)
-    assert not said
+    # where a scheduler listens cannot be told from the address: loopback is warned too
+    for address in ("tcp://10.1.2.3:8786", "tcp://127.0.0.1:8786"):
+        said.clear()
+        check_scheduler(address, None, said.append)
+        assert said and "anyone who can reach its port" in said[0] and "does not tell" in said[0]
     with pytest.raises(ValueError, match="needs --tls-ca-file"):
         check_scheduler("tls://127.0.0.1:8786", None, said.append)
     with pytest.raises(ValueError, match="must be tcp://host:port or tls://"):
         check_scheduler("http://x:1", None, said.append)
+    for bad in ("tcp://127.0.0.1:80x", "tcp://127.0.0.1", "tcp://:8786", "tcp://h:0",
+                "tcp://h:70000"):  # fmt: skip
+        with pytest.raises(ValueError, match="a host and a port in 1-65535"):
+            check_scheduler(bad, None, said.append)
+    for bad_s in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="--connect-timeout must be a time > 0 s"):
+            check_connect_timeout(bad_s)
+
+
+def test_a_scheduler_that_does_not_answer_fails_within_its_timeout() -> None:
+    import time
+
+    pytest.importorskip("distributed")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    t0 = time.monotonic()
+    with pytest.raises(OSError, match=rf"no Dask scheduler answered at tcp://127.0.0.1:{port} "
+                                      r"within 1 s"):  # fmt: skip
+        list(execute([_Index(0)], _never, None, _never, workers=1,
+                     scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=1.0))  # fmt: skip
+    # the bound is the behaviour under test (the timeout is kept), not a speed target
+    assert time.monotonic() - t0 < 30
+
+
+@dataclass
+class _Index:
+    index: int
+
+
+def _never(*args: object) -> list[dict[str, object]]:
+    raise AssertionError("no task runs without a scheduler")
 
 
 def _certificates(folder: Path) -> dict[str, Path]:

@@ -35,6 +35,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.adaptive import ADAPTIVE_SETTLE
     from flexsim.experiments.mismatch import StudyConfig, run_study, study_trajectories
     from flexsim.experiments.mismatch_report import report as write_report
+    from flexsim.experiments.study_exec import check_connect_timeout
     from flexsim.planners.cases import CASES
     from flexsim.sampling import load_spec
 
@@ -55,6 +56,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
             raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")
     folder = args.out / ("mismatch_adaptive" if args.adaptive else "mismatch")
     run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
+              connect_timeout=check_connect_timeout(args.connect_timeout),
               progress=report)  # fmt: skip
     write_report(config, folder, study_trajectories(config), compare=args.compare)
     report(f"wrote {folder / 'summary.md'}")
@@ -63,6 +65,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def workspace(args: argparse.Namespace, report: Reporter) -> int:
+    from flexsim.experiments.study_exec import check_connect_timeout
     from flexsim.experiments.workspace import WorkspaceConfig, run_workspace
     from flexsim.experiments.workspace_report import report as write_report
 
@@ -73,7 +76,8 @@ def workspace(args: argparse.Namespace, report: Reporter) -> int:
     security = _security(args)
     folder = args.out / "workspace"
     run_workspace(config, folder, workers=args.workers, scheduler=args.scheduler,
-                  security=security, progress=report)  # fmt: skip
+                  security=security, connect_timeout=check_connect_timeout(args.connect_timeout),
+                  progress=report)  # fmt: skip
     write_report(config, folder)
     report(f"wrote {folder / 'summary.md'}")
     print((folder / "summary.md").read_text())

@@ -501,6 +501,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="CA certificate the tls:// scheduler's certificate is checked against",
     )
+    mm.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                    help="how long to wait for the --scheduler to answer (default 10)")  # fmt: skip
     mm.add_argument("--tls-cert", type=Path, default=None, help="this client's TLS certificate")
     mm.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
     mm.add_argument("--quick", action="store_true", help="plans on N = 50 (default 200)")
@@ -548,6 +550,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="Dask scheduler address, tls://host:8786 (with the three --tls options) or "
         "tcp://host:8786 (unencrypted: whoever reaches the port runs code on the workers)",
     )
+    ws.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                    help="how long to wait for the --scheduler to answer (default 10)")  # fmt: skip
     ws.add_argument("--tls-ca-file", type=Path, default=None, help="CA certificate (tls://)")
     ws.add_argument("--tls-cert", type=Path, default=None, help="this client's TLS certificate")
     ws.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
