@@ -38,8 +38,9 @@ IntArray = NDArray[np.int64]
 #: leave < 0.2 % of a mode's excitation at 1 % off; the modes move by 30 % along the path)
 SHAPER_FREQUENCY_TOLERANCE = 1e-2
 #: the largest relative frequency error of a plan's shaper that a plan is given with: beyond it
-#: the grid cannot carry the shaper asked for (a ZVD 10 % off leaves about 15 % of a mode's
-#: excitation), and the plan is refused with the frequencies the grid can carry
+#: the grid cannot carry the shaper asked for (10 % off, an undamped mode keeps 16 % of its
+#: excitation through a ZV shaper, 2.4 % through a ZVD), and the plan is refused with the
+#: frequencies the grid can carry
 SHAPER_FREQUENCY_LIMIT = 0.1
 #: how far :func:`solve_shaped` may move the grid size from the one asked for (fraction of N)
 SHAPER_GRID_RANGE = 0.1
