@@ -83,6 +83,17 @@ def test_plan_says_which_bounds_it_planned_with(tmp_path: Path) -> None:
     assert "PCTOM with the elastic bounds" in res.stdout, res.stdout
 
 
+def test_short_version_flag_and_a_quick_experiment(tmp_path: Path) -> None:
+    from flexsim.metrics import RESIDUAL_WINDOW
+
+    res = _cli("-V")
+    assert res.returncode == 0 and res.stdout.startswith("flexsim ")
+    res = _cli("experiment", "fig06", "--quick", "--json", "--out", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    # the quick context's short hold, as `reproduce --quick` (the full run holds 1 s)
+    assert json.loads(res.stdout)["hold_s"] == pytest.approx(RESIDUAL_WINDOW + 0.05)
+
+
 def test_exit_codes_and_no_output_on_failure(tmp_path: Path) -> None:
     plan = tmp_path / "plan.npz"
     res = _cli("plan", "pctom", "--grid", "20", "--limit", "Q_A=1", "--out", str(plan))

@@ -87,7 +87,7 @@ def workspace(args: argparse.Namespace, report: Reporter) -> int:
 def experiment(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.experiments.registry import run_experiment
 
-    ctx = Context(args.out, args.params, progress=report)
+    ctx = Context(args.out, args.params, quick=args.quick, progress=report)
     summary = run_experiment(args.name, ctx)
     if args.json:
         print_json({k: v for k, v in summary.items() if k != "gains"})

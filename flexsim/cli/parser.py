@@ -196,6 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     p.add_argument(
+        "-V",
         "--version",
         action="store_true",
         help="print the version of flexsim and of its dependencies, then exit",
@@ -565,6 +566,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     exp.add_argument(
         "name", choices=EXPERIMENTS, metavar="NAME", help=f"one of: {', '.join(EXPERIMENTS)}"
+    )
+    exp.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarse planning grid (N = 50) and short holds, as `reproduce --quick`",
     )
     _output(exp)
     _json(exp, "the experiment's summary as JSON")
