@@ -6,7 +6,7 @@ the MJCF plant in closed loop with the C loop and with the Python loop, and the 
 plant.
 Real-time factor = simulated seconds / wall seconds of the whole ``simulate`` call (and of its
 control loop alone); medians of the repeats. Prints JSON.
-Run: ``python benchmarks/bench_closed_loop.py``. Target (issue 4): >= 10x for the default robot.
+Run: ``python benchmarks/bench_closed_loop.py``. Target: >= 10x for the default robot.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Prints JSON: median and quartiles over repeats for the compiled map and, as the baseline in the
 same run, CasADi's virtual machine; plus the one-off build and compile times.
-Run: ``python benchmarks/bench_flatness.py``. Target (issue 2): compiled median < 20 ms.
+Run: ``python benchmarks/bench_flatness.py``. Target: compiled median < 20 ms.
 """
 
 from __future__ import annotations

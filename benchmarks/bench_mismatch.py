@@ -3,7 +3,7 @@
 The same study (default robot, N = 200 plans from the cache, all four cases, ``--samples``
 samples) runs inline (1 worker) and on a 2-process pool, each into a fresh folder; the wall
 time includes the pool's start-up. Runs/s = samples x cases / wall seconds. Prints JSON.
-Run: ``python benchmarks/bench_mismatch.py [--samples 6]``. Target (issue 7): >= 1 run/s per core.
+Run: ``python benchmarks/bench_mismatch.py [--samples 6]``. Target: >= 1 run/s per core.
 """
 
 from __future__ import annotations

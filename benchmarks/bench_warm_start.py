@@ -1,4 +1,4 @@
-"""Benchmark: warm start of the time-optimal planners on a changed problem (issue 5: < 1 s).
+"""Benchmark: warm start of the time-optimal planners on a changed problem (target: < 1 s).
 
 For PCTOM and PTPTOM (N = 200, elastic bounds): plan with the parameter file's Q_A bound, then
 for each changed bound plan it cold (the polynomial guess), warm with every constraint row

@@ -1,4 +1,4 @@
-"""Optimality cross-check and regularisation study of the time-optimal planners (issue 5).
+"""Optimality cross-check and regularisation study of the time-optimal planners.
 
 For each of the four cases at N (default 200):
 * ``t_e`` from the default initial guess (the degree-9 polynomial at its shortest feasible

@@ -41,7 +41,7 @@ ALL_CASES = CASES + MODE_AWARE_CASES
 #: "much smaller vibration": the factor by which a metric must drop to count as a claim met
 MUCH_SMALLER = 2.0
 #: "within its bound" on the real robot: the plan itself may exceed a bound by up to 1 % between
-#: its grid points (issue 5's acceptance), and the true torque is sampled at the 400 us cycle
+#: its grid points, and the true torque is sampled at the 400 us cycle
 WITHIN = 1.02
 #: "roughly the paper's 18.7 %": percentage points of tolerance
 IMPROVEMENT_TOLERANCE = 5.0

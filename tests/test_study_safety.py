@@ -151,7 +151,7 @@ def test_scheduler_addresses_are_checked_and_every_plain_tcp_is_warned() -> None
 def test_a_scheduler_that_does_not_answer_fails_within_its_timeout() -> None:
     import time
 
-    pytest.importorskip("distributed")
+    pytest.importorskip("distributed")  # imported here, so the bound below is the connect's
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # closed again: nothing listens there
@@ -160,7 +160,7 @@ def test_a_scheduler_that_does_not_answer_fails_within_its_timeout() -> None:
                                       r"within 1 s"):  # fmt: skip
         list(execute([_Index(0)], _never, None, _never, workers=1,
                      scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=1.0))  # fmt: skip
-    # the bound is the behaviour under test (the timeout is kept), not a speed target
+    # a hang check (30x the timeout; Dask's own default waits 30 s), not a speed target
     assert time.monotonic() - t0 < 30
 
 
