@@ -52,17 +52,17 @@ def loaded_libraries(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
 #: every process the tests start inherits this mark (children of children and orphans too),
 #: so the check after the last test finds what they left running
-SESSION_MARK = f"FLEXSIM_TEST_SESSION={os.getpid()}"
-os.environ["FLEXSIM_TEST_SESSION"] = str(os.getpid())
+RUN_MARK = f"FLEXSIM_TEST_RUN={os.getpid()}"
+os.environ["FLEXSIM_TEST_RUN"] = str(os.getpid())
 
 
 def _left_running() -> list[str]:
-    """The command lines of the processes, other than this one, that carry this session's
+    """The command lines of the processes, other than this one, that carry this test run's
     mark (Linux: read from /proc); multiprocessing's resource tracker belongs to this
     interpreter and ends with it."""
     from pathlib import Path as _P
 
-    mark = SESSION_MARK.encode() + b"\0"
+    mark = RUN_MARK.encode() + b"\0"
     out = []
     for proc in _P("/proc").glob("[0-9]*"):
         if int(proc.name) == os.getpid():
