@@ -3,16 +3,21 @@
 For each of the paper's four cases (N = 200, from the plan cache) and each payload of
 ``--payloads`` on the MJCF robot with accelerometer noise (``--noise-acc``, default
 0.05 m/s^2), one adaptive run (:mod:`flexsim.adaptive`, 0.6 s settle phase, no hold): the
-identified payload and its error, the wall times the run records (identify, replan = re-time,
-re-arm, the reference rows, total), and how many libraries were compiled during the run (none
-may be: every payload runs on the nominal model's compiled code, looked up in the cache).
+identified payload and its error, the wall times the run records (identify, replan = the plan
+from the motion's plan family, :mod:`flexsim.planners.family`, or a re-timing, re-arm, the
+reference rows, total), and how many libraries were compiled during the run (none may be: every
+payload runs on the nominal model's compiled code, looked up in the cache). With ``--known``
+also the plan solved with the payload known (from the plan cache) and the adapted plan's
+duration against it; ``--margin-per-kg`` sets the elastic margin of the adapted plans
+(``AdaptOptions.elastic_margin_per_kg``; 0: the same bounds as the plan with the payload known).
 With ``--optimal`` also the time-optimal re-plan for the identified payload, warm-started from
 the nominal plan (what the settle phase cannot hold). With ``--mode-aware`` the two mode-aware
 plans instead of the four cases: they are planned again for the identified payload in the run
 (replan_s is that re-plan; the run takes the new plan at the modelled latency, 0.25 s, and
 records how much later a real robot would start, late_s). Prints JSON: per run, and medians
 and maxima over the runs.
-Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware]``.
+Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware]
+[--known] [--margin-per-kg 0.03]``.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from datetime import date
 from typing import Any
 
 import flexsim.codegen as codegen
-from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
+from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter
 from flexsim.controllers.laws import make_controller
 from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
@@ -40,7 +45,12 @@ TIMES = ("identify_s", "replan_s", "rearm_s", "references_s", "total_s")
 
 
 def main(
-    payloads: list[float], noise_acc: float, optimal: bool, mode_aware: bool = False
+    payloads: list[float],
+    noise_acc: float,
+    optimal: bool,
+    mode_aware: bool = False,
+    known: bool = False,
+    margin_per_kg: float = AdaptOptions.elastic_margin_per_kg,
 ) -> dict[str, Any]:
     params = load_params()
     model = build_reduced_model(params)
@@ -64,11 +74,15 @@ def main(
         else:
             traj, _ = cached_plan(model, case, PlannerOptions(N=200))
         law = make_controller("ac", model)
+        adapt = AdaptOptions(elastic_margin_per_kg=margin_per_kg)
+        t0 = time.perf_counter()
+        adapter = PayloadAdapter(law, traj, adapt)  # the plan family: planned or from the cache
+        family_s = time.perf_counter() - t0
         for m in payloads:
             robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=m))
             before = len(compiled)
             run = simulate(MjcfPlant(robot, record_qpos=False), law, traj, opts,
-                           adapter=PayloadAdapter(law, traj))  # fmt: skip
+                           adapter=adapter)  # fmt: skip
             a = run.meta["adaptation"]
             row: dict[str, Any] = {
                 "case": case,
@@ -83,8 +97,16 @@ def main(
                 "t_e_adapted": a["t_e_adapted"],
                 "compiles_during_run": len(compiled) - before,
                 "late_s": a.get("late_s", 0.0),
+                "replan": a["replan"],
+                "family_payloads_kg": a.get("family_payloads_kg"),
+                "elastic_margin": a.get("elastic_margin"),
+                "family_s": family_s,
                 **{k: a.get(k) for k in TIMES},
             }
+            if known and not mode_aware:
+                plan, _ = cached_plan(model.with_payload(m), case, PlannerOptions(N=200))
+                row.update(t_e_known=plan.duration, adapted_over_known=a["t_e_adapted"]
+                           / plan.duration)  # fmt: skip
             if optimal and a.get("payload_identified_kg") is not None:
                 _, nominal = cached_plan(model, case, PlannerOptions(N=200), use_cache=False)
                 t0 = time.perf_counter()
@@ -105,6 +127,10 @@ def main(
         **{f"median_{k}": statistics.median(r[k] for r in runs if r[k] is not None) for k in TIMES},
         **{f"max_{k}": max(r[k] for r in runs if r[k] is not None) for k in TIMES},
     }
+    if known and not mode_aware:
+        ratios = [r["adapted_over_known"] for r in runs if not r["fell_back"]]
+        summary.update(median_adapted_over_known=statistics.median(ratios),
+                       max_adapted_over_known=max(ratios))  # fmt: skip
     if optimal:
         opt = [r["optimal_replan_s"] for r in runs if "optimal_replan_s" in r]
         summary.update(
@@ -125,5 +151,8 @@ if __name__ == "__main__":
     ap.add_argument("--noise-acc", type=float, default=0.05)
     ap.add_argument("--optimal", action="store_true", help="also the warm-started re-plan")
     ap.add_argument("--mode-aware", action="store_true", help="the two mode-aware plans")
+    ap.add_argument("--known", action="store_true", help="against the plan with the payload known")
+    ap.add_argument("--margin-per-kg", type=float, default=AdaptOptions.elastic_margin_per_kg)
     a = ap.parse_args()
-    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal, a.mode_aware), indent=1))
+    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal, a.mode_aware, a.known,
+                          a.margin_per_kg), indent=1))  # fmt: skip

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.adaptive import ADAPTIVE_SETTLE, PayloadAdapter
+from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
@@ -40,6 +40,7 @@ from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import CASES, cached_case_trajectory
+from flexsim.planners.family import motion_family
 from flexsim.planners.problem import PlannerOptions
 from flexsim.progress import steps
 from flexsim.reduced import ReducedModel, build_reduced_model
@@ -98,14 +99,16 @@ class StudyConfig:
     settle: float = 0.1
     hold: float = RESIDUAL_WINDOW + 0.1
     params_path: str | None = None
-    #: every run weighs its payload in the settle phase and re-times its plan
+    #: every run weighs its payload in the settle phase and plans its motion again for it
     #: (:mod:`flexsim.adaptive`); needs ``settle`` >= ADAPTIVE_SETTLE
     adaptive: bool = False
+    #: the adapted plans' elastic margin per kg of payload change (``AdaptOptions``)
+    adapt_margin_per_kg: float = AdaptOptions.elastic_margin_per_kg
 
     def __post_init__(self) -> None:
         if self.adaptive and self.settle < ADAPTIVE_SETTLE:
             raise ValueError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
-                             f"re-time, re-arm, blend in), got {self.settle} s")  # fmt: skip
+                             f"re-plan, re-arm, blend in), got {self.settle} s")  # fmt: skip
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
             raise ValueError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
@@ -249,7 +252,8 @@ def run_case(
     law = make_controller("ac", model)
     adapter = None
     if task.config.adaptive:
-        adapter = PayloadAdapter(law, trajectory)
+        margin = AdaptOptions(elastic_margin_per_kg=task.config.adapt_margin_per_kg)
+        adapter = PayloadAdapter(law, trajectory, margin)
     run = simulate(MjcfPlant(real.robot, record_qpos=record_qpos), law, trajectory, opts,
                    adapter=adapter)  # fmt: skip
     return run, real
@@ -296,7 +300,8 @@ def _failed_rows(task: SampleTask, trajectories: Mapping[str, Trajectory],
 def study_trajectories(
     config: StudyConfig, *, progress: Callable[[str], None] | None = None
 ) -> dict[str, Trajectory]:
-    """The nominal plans of the study's cases (planned once, then from the cache)."""
+    """The nominal plans of the study's cases (planned once, then from the cache); for an
+    adaptive study also the unshaped ones' plan families (:mod:`flexsim.planners.family`)."""
     _, model = _nominal(config.params_path)
     opts = PlannerOptions(N=config.grid)
     out = {}
@@ -308,6 +313,8 @@ def study_trajectories(
                                             label=c)[0]  # fmt: skip
         else:
             out[c] = cached_case_trajectory(model, c, opts, progress=progress)[0]
+            if config.adaptive:  # planned here once, so every worker finds it in the cache
+                motion_family(model, out[c], progress=progress)
     return out
 
 

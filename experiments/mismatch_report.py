@@ -169,8 +169,9 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         f"cases = {a['rows']} runs; failed runs: {sum(a['failed'].values())}. Plans N = "
         f"{config.grid}, nominal; the MJCF robot perturbed per sample"
         + (
-            "; every run adaptive (payload identified in the settle phase, the plan re-timed, "
-            "a mode-aware one planned again)."
+            "; every run adaptive (payload identified in the settle phase, the motion planned "
+            "again for it from its plans every 0.5 kg, a mode-aware one by its rule; elastic "
+            f"margin {config.adapt_margin_per_kg:g} per kg of payload change)."
             if config.adaptive
             else "."
         ),

@@ -6,12 +6,14 @@ into the settle phase, it
 
 1. identifies the payload (mass, and its offset along the tip axis where identifiable) from
    the motor angles, speeds and commands the controller has (:mod:`flexsim.controllers.payload`);
-2. re-times the nominal plan for the identified model so every bound it was planned with holds,
-   the elastic ones with a margin that grows with the payload change
-   (:mod:`flexsim.planners.rescale`; a warm-started re-solve takes seconds, see
-   docs/adaptive.md); a mode-aware plan, whose shaper re-timing would detune, is planned again
-   instead, by the rule it was made with (its meta's ``origin``), at the identified model's
-   end-pose modes (:mod:`flexsim.mode_aware`), re-timed only if that re-plan fails;
+2. plans the motion again for the identified model, every bound it was planned with holding,
+   the elastic ones with a margin that grows with the payload change: from the motion's plans
+   at payloads around it, planned before the run (:mod:`flexsim.planners.family`; a
+   warm-started re-solve takes seconds, see docs/adaptive.md), else by re-timing the nominal
+   plan (:mod:`flexsim.planners.rescale`); a mode-aware plan, whose shaper re-timing would
+   detune, is planned again by the rule it was made with (its meta's ``origin``), at the
+   identified model's end-pose modes (:mod:`flexsim.mode_aware`), re-timed only if that
+   re-plan fails;
 3. re-arms the controller: the identified model's feed-forward (eqs. 15-16), its lumped masses
    for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
 
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,8 +43,9 @@ from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
+from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
-from flexsim.planners.rescale import check_retimable, retime
+from flexsim.planners.rescale import Retimed, check_retimable, retime
 from flexsim.reduced import ReducedModel
 from flexsim.sim import Adaptation
 from flexsim.trajectory import Trajectory
@@ -81,6 +85,9 @@ class AdaptOptions:
     #: room for it
     elastic_margin_per_kg: float = 0.03
     elastic_margin_max: float = 0.1
+    #: the payload spacing of the plans planned before the run that the re-plan starts from
+    #: [kg] (:mod:`flexsim.planners.family`); None: re-time the nominal plan instead
+    family_step: float | None = FAMILY_STEP
 
     def __post_init__(self) -> None:
         for k in ("window", "budget", "blend"):
@@ -91,6 +98,11 @@ class AdaptOptions:
             raise ValueError(f"adaptation latency must be a finite time > 0 s, got {self.latency}")
         if not (math.isfinite(self.max_stretch) and self.max_stretch >= 1):
             raise ValueError(f"max_stretch must be >= 1, got {self.max_stretch}")
+        if self.family_step is not None and not (
+            math.isfinite(self.family_step) and self.family_step > 0
+        ):
+            raise ValueError(f"adaptation family_step must be a finite mass > 0 kg or None, got "
+                             f"{self.family_step}")  # fmt: skip
         if not (self.elastic_margin_per_kg >= 0 and 0 <= self.elastic_margin_max < 0.5):
             raise ValueError(
                 f"elastic margins must be >= 0 and < 0.5, got "
@@ -109,22 +121,43 @@ class AdaptOptions:
 
 
 class PayloadAdapter:
-    """Identify, re-time, re-arm (module doc) for ``law`` running ``trajectory``."""
+    """Identify, plan again, re-arm (module doc) for ``law`` running ``trajectory``."""
 
     def __init__(
-        self, law: ControlLaw, trajectory: Trajectory, options: AdaptOptions | None = None
+        self,
+        law: ControlLaw,
+        trajectory: Trajectory,
+        options: AdaptOptions | None = None,
+        *,
+        family: PlanFamily | None = None,
+        progress: Callable[[str], None] | None = None,
     ) -> None:
+        """``family``: the motion's plans over the payload range (default: planned here, from
+        the plan cache where it has them, every ``options.family_step`` kg; a plan the family
+        cannot re-plan, or ``family_step`` None, gives none: the nominal plan is re-timed)."""
         self.law = law
         self.trajectory = trajectory
         self.options = options or AdaptOptions()
-        # what the call evaluates is built here (the static torques' library, the path's chain
-        # rule), so the call in the settle phase builds no more than the identification's
-        # small regressors
+        # what the call evaluates is built here (the plan family, the static torques' library,
+        # the path's chain rule), so the call in the settle phase builds no more than the
+        # identification's small regressors
         self.replans = bool(trajectory.meta.get("shaper"))
+        self.family = family
+        #: why there is no family (None: there is one, or the plan is planned again by its rule)
+        self.no_family: str | None = None
         if self.replans:
             check_replannable(trajectory)
         else:
             check_retimable(trajectory)
+            step = self.options.family_step
+            if family is None and step is None:
+                self.no_family = "no plan family asked for (family_step None)"
+            elif family is None and step is not None:
+                try:
+                    self.family = motion_family(law.model, trajectory, step=step,
+                                                progress=progress)  # fmt: skip
+                except ValueError as e:
+                    self.no_family = str(e)
         law.model.static_torque(trajectory.q_A[:1])
         if trajectory.chain is not None:
             trajectory.chain.flat_output(trajectory.t[:1], law.model.kinematics)
@@ -154,9 +187,15 @@ class PayloadAdapter:
     ) -> Adaptation:
         nominal = self.law.model
         t0 = time.perf_counter()
-        how = ("planned again by its mode-aware rule (flexsim.mode_aware)" if self.replans
-               else "re-timed plan (flexsim.planners.rescale)")  # fmt: skip
+        if self.replans:
+            how = "planned again by its mode-aware rule (flexsim.mode_aware)"
+        elif self.family is not None:
+            how = "planned again from the plan family (flexsim.planners.family)"
+        else:
+            how = "re-timed plan (flexsim.planners.rescale)"
         record: dict[str, Any] = {"replan": how}
+        if self.no_family is not None:
+            record["no_family"] = self.no_family
         try:
             tol = 0.01 if self.options.identify_offset else 0.0
             est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)
@@ -172,7 +211,7 @@ class PayloadAdapter:
                                 f"is beyond the robot's rated {rated:g} kg")  # fmt: skip
             return Adaptation(None, None, record)
         model = nominal.with_payload(min(est.mass, rated), est.com_offset)
-        plan = None
+        plan: Retimed | None = None
         # the margin is kept where the payload leaves room for it, else dropped (a heavy payload
         # whose static torque is near the elastic bound)
         o = self.options
@@ -187,13 +226,17 @@ class PayloadAdapter:
                     break
                 except (InfeasibleProblemError, PlanningError, ValueError) as e:
                     record["reason"] = f"re-plan failed: {e}"
-        for margin in dict.fromkeys((wanted, 0.0)) if new is None else ():
+        if new is None and self.family is not None:
+            plan = self._from_family(model, wanted, record)
+        for margin in dict.fromkeys((wanted, 0.0)) if new is None and plan is None else ():
             try:
                 plan = retime(model, self.trajectory, max_stretch=o.max_stretch,
                               elastic_margin=margin, allow_shaped=self.replans)  # fmt: skip
                 record["elastic_margin"] = margin
                 if self.replans:  # the safe fallback: the shaper detuned by the stretch
                     record["replan"] = "re-timed plan (the mode-aware re-plan failed)"
+                elif self.family is not None:
+                    record["replan"] = "re-timed plan (the plan family gave none)"
                 break
             except InfeasibleProblemError as e:
                 record["reason"] = str(e)
@@ -207,9 +250,10 @@ class PayloadAdapter:
         t2 = time.perf_counter()
         record["replan_s"] = t2 - t1
         if plan is not None:
-            record.update(stretch=plan.stretch, bounds_lifted=plan.lifted,
-                          worst_bound_pct=plan.worst_pct)  # fmt: skip
             new = plan.trajectory
+            record.update(stretch=new.duration / self.trajectory.duration,
+                          retime_stretch=plan.stretch, bounds_lifted=plan.lifted,
+                          worst_bound_pct=plan.worst_pct)  # fmt: skip
         else:
             assert new is not None
             record["stretch"] = new.duration / self.trajectory.duration
@@ -225,6 +269,24 @@ class PayloadAdapter:
                          info={**base.info, "adapted_payload_kg": est.mass})  # fmt: skip
         record["rearm_s"] = time.perf_counter() - t2
         return Adaptation(law, new, record)
+
+    def _from_family(
+        self, model: ReducedModel, wanted: float, record: dict[str, Any]
+    ) -> Retimed | None:
+        """The plan from the family for ``model`` with the elastic margin ``wanted`` (else
+        none); None, with the reason recorded, where no re-timing of it meets the bounds."""
+        assert self.family is not None
+        for margin in dict.fromkeys((wanted, 0.0)):
+            try:
+                longest = self.options.max_stretch * self.trajectory.duration
+                plan = self.family.plan_for(model, max_duration=longest, elastic_margin=margin)
+            except InfeasibleProblemError as e:
+                record["reason"] = f"plan family: {e}"
+                continue
+            record.update(elastic_margin=margin, family_payloads_kg=plan.trajectory.meta[
+                "family"]["payloads"])  # fmt: skip
+            return plan
+        return None
 
 
 def check_replannable(trajectory: Trajectory) -> None:

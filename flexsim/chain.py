@@ -63,7 +63,8 @@ class ChainSpline:
 
     @property
     def knots(self) -> FloatArray:
-        return np.arange(self.N + 1, dtype=float) * self.h
+        # the last knot is T itself, so a trajectory file's t_grid gives back T exactly
+        return np.linspace(0.0, self.T, self.N + 1)
 
     def derivatives(self, t: ArrayLike, *, side: str = "right") -> FloatArray:
         """(5, n, d): x and its derivatives 1..4 at times t (held at the end values outside).

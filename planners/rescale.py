@@ -14,6 +14,7 @@ time-optimal: for a heavier payload the re-timed plan is slower than a re-solve 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,11 +28,11 @@ from flexsim.planners.problem import InfeasibleProblemError
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
 
-__all__ = ["Retimed", "check_retimable", "retime", "retimed_trajectory"]
+__all__ = ["Retimed", "chain_trajectory", "check_retimable", "retime", "retimed_trajectory"]
 
 FloatArray = NDArray[np.float64]
 
-#: every this many samples in the bisection (the chosen lambda is checked on every sample)
+#: every this many samples in the bisection (then refined on every sample)
 SEARCH_STRIDE = 4
 #: bisection steps: lambda to within 2e-6 of the smallest feasible one
 STEPS = 20
@@ -87,10 +88,16 @@ def retimed_trajectory(model: ReducedModel, trajectory: Trajectory, lam: float) 
     if c is None:
         z = trajectory.z * _scales(lam)[:, None, None]
         return trajectory_from_samples(model, trajectory.t * lam, z, meta)
-    src = _RetimedChain(c, lam, model.kinematics)
+    return chain_trajectory(model, _RetimedChain(c, lam, model.kinematics).chain, meta)
+
+
+def chain_trajectory(model: ReducedModel, chain: PlanChain, meta: dict[str, Any]) -> Trajectory:
+    """The trajectory of a plan ``chain`` on ``model`` (its flatness maps), sampled every
+    0.4 ms from the chain's start, with ``meta``; it keeps the chain, so it is exact between
+    samples too."""
+    src = _RetimedChain(chain, 1.0, model.kinematics)
     out = sample_trajectory(model, src, meta=meta)
-    t0 = src.chain.t0
-    return Trajectory(**{**out.arrays(), "t": out.t + t0}, meta=out.meta, chain=src.chain)
+    return Trajectory(**{**out.arrays(), "t": out.t + chain.t0}, meta=out.meta, chain=chain)
 
 
 def check_retimable(trajectory: Trajectory, *, allow_shaped: bool = False) -> None:
@@ -112,12 +119,16 @@ def retime(
     max_stretch: float = 4.0,
     elastic_margin: float = 0.0,
     allow_shaped: bool = False,
+    allowed_pct: Mapping[str, float] | None = None,
 ) -> Retimed:
     """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
     with (its ``meta``: ``limits``, ``elastic_limits``) on ``model`` (the identified one):
-    the smallest lambda in [1 / max_stretch, max_stretch] whose worst excess is no more than
-    the plan's own on its model (module doc). ``elastic_margin``: the elastic bounds (Q_A,
-    dQ_A) tightened by this fraction, for a model known less well than the nominal one.
+    the smallest lambda in [1 / max_stretch, max_stretch] whose excess over each bound is no
+    more than the plan's own over it on its model (module doc; ``allowed_pct``, when given, is
+    that excess per bound in % of the bound, for a trajectory whose samples are not those of a
+    solved plan).
+    ``elastic_margin``: the elastic bounds (Q_A, dQ_A) tightened by this fraction, for a model
+    known less well than the nominal one.
 
     Raises:
         ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
@@ -136,8 +147,10 @@ def retime(
     own = {"Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
            "dq_M": trajectory.dq_M, "d3q_A": trajectory.d3q_A, "Q_A": trajectory.Q_A,
            "dQ_A": trajectory.dQ_A}  # fmt: skip
-    allowed = 1e-3 + max(0.0, *(100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
-                                for n in names if n in own))  # fmt: skip
+    if allowed_pct is None:
+        allowed_pct = {n: 100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
+                       for n in names if n in own}  # fmt: skip
+    allowed = {n: 1e-3 + max(0.0, allowed_pct.get(n, 0.0)) for n in names}
     for n in ELASTIC:
         if n in names:
             limits[n] = limits[n] * (1.0 - elastic_margin)
@@ -162,20 +175,38 @@ def retime(
         zs = z[:, ::stride] * _scales(lam)[:, None, None]
         return dense_check(model, zs, names, limits)
 
+    def holds(lam: float, stride: int = SEARCH_STRIDE) -> bool:
+        return all(v <= allowed[n] for n, v in worst(lam, stride).items())
+
     lo, hi = 1.0 / max_stretch, max_stretch
     at_hi = worst(hi)
-    if max(at_hi.values()) > allowed:
-        bad = ", ".join(f"{k} by {v:.1f} %" for k, v in at_hi.items() if v > allowed)
+    if any(v > allowed[n] for n, v in at_hi.items()):
+        bad = ", ".join(f"{k} by {v:.1f} %" for k, v in at_hi.items() if v > allowed[k])
         raise InfeasibleProblemError(
             f"no re-timing up to {max_stretch:g}x the plan's {trajectory.duration:.4g} s meets "
             f"the bounds with payload {model.params.payload_mass:g} kg ({bad})"
         )
-    if max(worst(lo).values()) <= allowed:
+    if holds(lo):
         hi = lo
     else:
         for _ in range(STEPS):
             mid = math.sqrt(lo * hi)
-            if max(worst(mid).values()) > allowed:
+            if not holds(mid):
+                lo = mid
+            else:
+                hi = mid
+    # the search saw every SEARCH_STRIDE-th sample: where a peak fell between them, go up to
+    # the smallest stretch that holds on every sample (doubling steps, then bisection)
+    if hi < max_stretch and not holds(hi, 1):
+        lo, step = hi, 1e-4
+        while True:
+            hi = min(lo * (1.0 + step), max_stretch)
+            if hi >= max_stretch or holds(hi, 1):
+                break
+            lo, step = hi, 2.0 * step
+        for _ in range(8):
+            mid = math.sqrt(lo * hi)
+            if not holds(mid, 1):
                 lo = mid
             else:
                 hi = mid

@@ -70,10 +70,15 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         noise=SensorNoise(acc=args.noise_acc, seed=args.seed),
     )  # fmt: skip
     adapter = None
+    if args.adapt_margin is not None and not args.adaptive:
+        raise ValueError("--adapt-margin is the margin of an adaptive run: give --adaptive too")
     if args.adaptive:
-        from flexsim.adaptive import PayloadAdapter
+        from flexsim.adaptive import AdaptOptions, PayloadAdapter
 
-        adapter = PayloadAdapter(law, traj)  # refuses a trajectory it cannot re-time
+        margin = args.adapt_margin
+        adapt = AdaptOptions() if margin is None else AdaptOptions(elastic_margin_per_kg=margin)
+        # refuses a trajectory it cannot adapt; plans the motion's family (or loads it)
+        adapter = PayloadAdapter(law, traj, adapt, progress=report)
     run = run_simulation(plant, law, traj, opts, progress=report, adapter=adapter)
     out = run.save(args.out)
     rrd = None
@@ -118,7 +123,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         else:
             print(
                 f"adaptive: payload {a['payload_identified_kg']:.3f} +- "
-                f"{a['payload_sigma_kg']:.3f} kg, plan re-timed {a['t_e_nominal']:.4f} -> "
+                f"{a['payload_sigma_kg']:.3f} kg, {a['replan']}: {a['t_e_nominal']:.4f} -> "
                 f"{a['t_e_adapted']:.4f} s, identify + replan + re-arm {a['total_s']:.3f} s"
             )
     print(f"wrote {out}" + (f" and {rrd}" if rrd else ""))

@@ -50,7 +50,10 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         grid=50 if args.quick else 200,
         params_path=str(args.params) if args.params is not None else None,
         adaptive=args.adaptive, settle=ADAPTIVE_SETTLE if args.adaptive else 0.1,
+        **({} if args.adapt_margin is None else {"adapt_margin_per_kg": args.adapt_margin}),
     )  # fmt: skip
+    if args.adapt_margin is not None and not args.adaptive:
+        raise ValueError("--adapt-margin is the margin of an adaptive study: give --adaptive too")
     for other in args.compare:
         if not (other / "summary.json").is_file():
             raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")

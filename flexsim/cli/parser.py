@@ -130,6 +130,26 @@ def _xyz(text: str) -> list[float]:
     return v
 
 
+def _margin_per_kg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a fraction per kg, got {text!r}") from None
+    if not 0.0 <= v <= 0.5:
+        raise argparse.ArgumentTypeError(f"expected a fraction per kg in [0, 0.5], got {text}")
+    return v
+
+
+def _adapt_margin(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--adapt-margin", type=_margin_per_kg, default=None, metavar="PER_KG",
+        help="with --adaptive: tighten the adapted plan's elastic bounds by this fraction per kg "
+        "of payload change, up to 0.1 (default 0.03: the identified model is an effective "
+        "one; 0 plans to the bounds themselves, as fast as a plan with the payload known; "
+        "docs/adaptive.md)",
+    )  # fmt: skip
+
+
 def _json(p: argparse.ArgumentParser, what: str = "typed JSON") -> None:
     p.add_argument("--json", action="store_true", help=f"print {what} on stdout")
 
@@ -430,10 +450,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--adaptive",
         action="store_true",
-        help="weigh the payload in the settle phase (its first 0.1 s), re-time the file's plan "
-        "and re-arm the controller for it within 0.25 s, blend in over 0.15 s; the run's meta "
-        "holds the 'adaptation' record (needs a planned trajectory and --settle >= 0.51)",
+        help="weigh the payload in the settle phase (its first 0.1 s), plan the file's motion "
+        "again for it (from its plans every 0.5 kg, planned before the run and cached; a "
+        "mode-aware plan by its rule) and re-arm the controller within 0.25 s, blend in over "
+        "0.15 s; the run's meta holds the 'adaptation' record (needs a planned trajectory and "
+        "--settle >= 0.51)",
     )
+    _adapt_margin(sim)
     _json(sim)
 
     rep = _cmd(
@@ -510,9 +533,10 @@ def build_parser() -> argparse.ArgumentParser:
     mm.add_argument(
         "--adaptive",
         action="store_true",
-        help="every run weighs its payload in a 0.6 s settle phase and re-times its plan "
-        "(the study goes to OUT/mismatch_adaptive)",
+        help="every run weighs its payload in a 0.6 s settle phase and plans its motion again "
+        "for it (the study goes to OUT/mismatch_adaptive)",
     )
+    _adapt_margin(mm)
     mm.add_argument(
         "--compare",
         type=Path,
