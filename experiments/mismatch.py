@@ -275,13 +275,16 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
                 row.update(payload_identified_kg=math.nan if m is None else m,
                            stretch=a.get("stretch", 1.0) if not a["fell_back"] else 1.0,
                            fell_back=int(a["fell_back"]))  # fmt: skip
-            row["error"] = ""
         except (SimulationUnstableError, ParameterError, ValueError, RuntimeError) as e:
             row.update({k: math.nan for k in METRICS})
             if task.config.adaptive:
                 row.update({k: math.nan for k in ADAPTIVE_COLUMNS})
             row["t_e"] = trajectories[case].duration
             row["error"] = f"{type(e).__name__}: {e}".replace("\n", " ")
+        else:
+            held = task.config.adaptive and run.meta["adaptation"].get("held")
+            # no plan safe for the identified payload: the motion was never started
+            row["error"] = f"held at the start: {run.meta['adaptation']['reason']}" if held else ""
         rows.append(row)
     return rows
 

@@ -239,16 +239,22 @@ def compare_studies(folders: Sequence[Path]) -> dict[str, Any]:
     study the share that fell back to the nominal plan."""
     out: dict[str, Any] = {}
     for f in folders:
-        summ = read_json(Path(f) / "summary.json", "mismatch summary", ValueError)
+        file = Path(f) / "summary.json"
+        summ = read_json(file, "mismatch summary", ValueError)
         entry: dict[str, Any] = {"folder": str(f)}
-        for kind, r in summ["analysis"]["robustness"].items():
-            if "residual_vibration" in r:
-                entry[kind] = {
-                    "residual_vibration_p95": r["residual_vibration"]["p95_with"],
-                    "share_sigma_b_above_max": r["share_sigma_b_above_max"]["with"],
-                }
-        entry["fell_back_share"] = summ["analysis"].get("fell_back_share")
-        out[study_label(summ["config"])] = entry
+        try:
+            for kind, r in summ["analysis"]["robustness"].items():
+                if "residual_vibration" in r:
+                    entry[kind] = {
+                        "residual_vibration_p95": float(r["residual_vibration"]["p95_with"]),
+                        "share_sigma_b_above_max": float(r["share_sigma_b_above_max"]["with"]),
+                    }
+            entry["fell_back_share"] = summ["analysis"].get("fell_back_share")
+            out[study_label(summ["config"])] = entry
+        except (KeyError, TypeError, AttributeError, ValueError) as e:
+            why = f"{type(e).__name__}: {e}"
+            raise ValueError(f"{file} is not the summary of a flexsim mismatch study ({why}); "
+                             "run the study again") from None  # fmt: skip
     return out
 
 

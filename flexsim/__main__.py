@@ -1,6 +1,6 @@
 """``python -m flexsim``: the command line (:mod:`flexsim.cli`)."""
 
-from flexsim.cli import main
+from flexsim.cli import entry
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    entry()

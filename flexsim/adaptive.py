@@ -18,8 +18,12 @@ into the settle phase, it
    for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
 
 Every step runs on the payload-parametric compiled code of the nominal model
-(:meth:`flexsim.reduced.ReducedModel.with_payload`). A failed step (an unidentifiable payload,
-no feasible re-timing) gives no controller: the nominal plan runs and the record says why.
+(:meth:`flexsim.reduced.ReducedModel.with_payload`). An unidentifiable payload gives no
+controller: nothing is known to be wrong with the nominal one, which runs its plan, and the
+record says why (``fell_back``). A payload identified but with no plan safe for it (beyond the
+robot's rating, no feasible re-plan or re-timing) never starts the nominal plan, whose bounds
+are known not to hold: the arm is held at the start by the controller re-armed for the
+identified payload, the motion is not started (``held``, and why).
 
 The adaptation's time is modelled, not measured (``AdaptOptions.latency``, default the budget):
 the new references take effect that long after the call whatever the machine, so the same
@@ -48,7 +52,7 @@ from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, Pla
 from flexsim.planners.rescale import Retimed, check_retimable, retime
 from flexsim.reduced import ReducedModel
 from flexsim.sim import Adaptation
-from flexsim.trajectory import Trajectory
+from flexsim.trajectory import Trajectory, trajectory_from_samples
 
 __all__ = [
     "ADAPTIVE_SETTLE",
@@ -200,17 +204,18 @@ class PayloadAdapter:
             tol = 0.01 if self.options.identify_offset else 0.0
             est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)
         except IdentificationError as e:
-            record.update(identify_s=time.perf_counter() - t0, reason=str(e),
+            record.update(identify_s=time.perf_counter() - t0, reason=str(e), held=False,
                           payload_identified_kg=None, payload_sigma_kg=None)  # fmt: skip
             return Adaptation(None, None, record)
         t1 = time.perf_counter()
         record.update(est.as_dict(), identify_s=t1 - t0)
         rated = float(nominal.params.payload_max_mass)
+        model = nominal.with_payload(min(est.mass, rated), est.com_offset)
         if est.mass > rated + 3 * est.mass_sigma:
             record["reason"] = (f"identified payload {est.mass:.3f} +- {est.mass_sigma:.3f} kg "
                                 f"is beyond the robot's rated {rated:g} kg")  # fmt: skip
-            return Adaptation(None, None, record)
-        model = nominal.with_payload(min(est.mass, rated), est.com_offset)
+            record["replan_s"] = 0.0
+            return self._hold(model, est.mass, record, t1)
         plan: Retimed | None = None
         # the margin is kept where the payload leaves room for it, else dropped (a heavy payload
         # whose static torque is near the elastic bound)
@@ -245,7 +250,7 @@ class PayloadAdapter:
                 break
         if plan is None and new is None:
             record["replan_s"] = time.perf_counter() - t1
-            return Adaptation(None, None, record)
+            return self._hold(model, est.mass, record, time.perf_counter())
         record.pop("reason", None)
         t2 = time.perf_counter()
         record["replan_s"] = t2 - t1
@@ -257,18 +262,38 @@ class PayloadAdapter:
         else:
             assert new is not None
             record["stretch"] = new.duration / self.trajectory.duration
+        law = self._rearmed(model, est.mass)
+        record.update(held=False, rearm_s=time.perf_counter() - t2)
+        return Adaptation(law, new, record)
+
+    def _rearmed(self, model: ReducedModel, mass: float) -> ControlLaw:
+        """The nominal controller re-armed for ``model``: its feed-forward, lumped masses and
+        gains (the compiled step takes them as inputs)."""
         base = self.law
         gains = design_gains(model)
         if base.name == "pd":
             gains = gains.without_torque_feedback()
-        law = ControlLaw(name=base.name, model=model, gains=gains,
-                         masses=fit_lumped_masses(model), dQ_filter=base.dQ_filter,
-                         gravity_compensation=base.gravity_compensation,
-                         torque_reference=base.torque_reference,
-                         elbow_cutoff_hz=base.elbow_cutoff_hz,
-                         info={**base.info, "adapted_payload_kg": est.mass})  # fmt: skip
-        record["rearm_s"] = time.perf_counter() - t2
-        return Adaptation(law, new, record)
+        return ControlLaw(name=base.name, model=model, gains=gains,
+                          masses=fit_lumped_masses(model), dQ_filter=base.dQ_filter,
+                          gravity_compensation=base.gravity_compensation,
+                          torque_reference=base.torque_reference,
+                          elbow_cutoff_hz=base.elbow_cutoff_hz,
+                          info={**base.info, "adapted_payload_kg": mass})  # fmt: skip
+
+    def _hold(
+        self, model: ReducedModel, mass: float, record: dict[str, Any], t2: float
+    ) -> Adaptation:
+        """No plan is safe for the identified payload: hold the start, re-armed for it, for the
+        nominal plan's duration; the motion is not started (``held``, ``reason``)."""
+        q0 = self.trajectory.q_A[0]
+        n = len(self.trajectory.t)
+        z = np.zeros((5, n, 3))
+        z[0] = q0
+        meta = {"kind": "hold", "held_for": record.get("reason")}
+        hold = trajectory_from_samples(model, self.trajectory.t - self.trajectory.t[0], z, meta)
+        law = self._rearmed(model, mass)
+        record.update(held=True, stretch=1.0, rearm_s=time.perf_counter() - t2)
+        return Adaptation(law, hold, record)
 
     def _from_family(
         self, model: ReducedModel, wanted: float, record: dict[str, Any]

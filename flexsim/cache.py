@@ -13,10 +13,12 @@ back to a private temporary folder.
 
 from __future__ import annotations
 
+import atexit
 import functools
 import hashlib
 import logging
 import os
+import shutil
 import stat
 import sys
 import tempfile
@@ -24,7 +26,15 @@ from pathlib import Path
 
 from flexsim.atomic import atomic_write_text
 
-__all__ = ["CACHE_ENV", "cache_dir", "cache_root", "discard", "verify", "write_checksum"]
+__all__ = [
+    "CACHE_ENV",
+    "cache_dir",
+    "cache_root",
+    "discard",
+    "unsafe_reason",
+    "verify",
+    "write_checksum",
+]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
@@ -56,13 +66,25 @@ def _unsafe(path: Path) -> str | None:
     return None
 
 
+def unsafe_reason(sub: str = "") -> str | None:
+    """Why the cache folder ``sub`` (and the root above it) could be changed by another user,
+    or None (:func:`cache_dir` uses a private temporary folder instead of an unsafe one)."""
+    root = cache_root()
+    for p in (root, root / sub if sub else root):
+        why = _unsafe(p)
+        if why is not None:
+            return why
+    return None
+
+
 @functools.cache
 def _private(sub: str, why: str) -> Path:
     """A private temporary folder for this process, used instead of a cache folder that is
-    unsafe or read-only (warned once per folder and reason)."""
+    unsafe or read-only (warned once per folder and reason), removed when the process exits."""
     folder = Path(tempfile.mkdtemp(prefix=f"flexsim-{sub or 'cache'}-"))
-    log.warning("%s: using the private folder %s for this run instead (nothing is kept)", why,
-                folder)  # fmt: skip
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    log.warning("%s: using the private folder %s for this run instead (removed when it ends)",
+                why, folder)  # fmt: skip
     return folder
 
 
@@ -73,17 +95,18 @@ def cache_dir(sub: str = "") -> Path:
     root can be written by another user, or cannot be written at all."""
     root = cache_root()
     path = root / sub if sub else root
-    try:
-        for p in (root, path):
-            if not p.exists():
-                p.mkdir(parents=True, mode=0o700, exist_ok=True)
-                os.chmod(p, 0o700)
-    except OSError as e:
-        return _private(sub, f"the cache folder {path} cannot be created ({e.strerror or e})")
-    for p in (root, path):
-        why = _unsafe(p)
+    # checked before anything is created in it, and again after
+    for _ in range(2):
+        why = unsafe_reason(sub)
         if why is not None:
             return _private(sub, f"unsafe cache: {why}, so its files could be code anyone wrote")
+        try:
+            for p in (root, path):
+                if not p.exists():
+                    p.mkdir(parents=True, mode=0o700, exist_ok=True)
+                    os.chmod(p, 0o700)
+        except OSError as e:
+            return _private(sub, f"the cache folder {path} cannot be created ({e.strerror or e})")
     if not os.access(path, os.W_OK | os.X_OK):
         return _private(sub, f"the cache folder {path} cannot be written")
     return path

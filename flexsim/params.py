@@ -339,31 +339,39 @@ def _flatten_file(data: Mapping[str, Any], where: str) -> tuple[dict[str, Any], 
     return values, units
 
 
+def _shown(value: Any, limit: int = 60) -> str:
+    """``value``'s repr, cut to ``limit`` characters: an error names the value, not megabytes
+    of it."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}... ({len(text)} characters)"
+
+
 def _check_value(key: str, value: Any, spec: _Spec) -> Any:
     if spec.check == "bool":
         if not isinstance(value, bool):
-            raise ParameterError(f"parameter '{key}' = {value!r} must be true or false")
+            raise ParameterError(f"parameter '{key}' = {_shown(value)} must be true or false")
         return value
     flat = value if isinstance(value, list | tuple) else [value]
     if any(isinstance(x, bool | str) for x in flat):  # true would read as 1.0, "1" as 1.0
-        raise ParameterError(f"parameter '{key}' = {value!r} is not a number or list of numbers")
+        raise ParameterError(
+            f"parameter '{key}' = {_shown(value)} is not a number or list of numbers"
+        )
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        shown = repr(value) if len(repr(value)) < 60 else repr(value)[:57] + "..."
         raise ParameterError(
-            f"parameter '{key}' = {shown} is not a number or list of numbers (in float range)"
+            f"parameter '{key}' = {_shown(value)} is not a number or list of numbers (in "
+            "float range)"
         ) from None
     if arr.shape != spec.shape:
         want = "a scalar" if spec.shape == () else f"a list of {spec.shape[0]} numbers"
-        raise ParameterError(f"parameter '{key}' = {value!r} must be {want}")
+        raise ParameterError(f"parameter '{key}' = {_shown(value)} must be {want}")
     if not np.all(np.isfinite(arr)):
-        shown = repr(value) if len(repr(value)) < 60 else repr(value)[:57] + "..."
-        raise ParameterError(f"parameter '{key}' = {shown} must be finite")
+        raise ParameterError(f"parameter '{key}' = {_shown(value)} must be finite")
     if spec.check == "pos" and np.any(arr <= 0):
-        raise ParameterError(f"parameter '{key}' = {value!r} must be > 0")
+        raise ParameterError(f"parameter '{key}' = {_shown(value)} must be > 0")
     if spec.check == "nonneg" and np.any(arr < 0):
-        raise ParameterError(f"parameter '{key}' = {value!r} must be >= 0")
+        raise ParameterError(f"parameter '{key}' = {_shown(value)} must be >= 0")
     return float(arr) if spec.shape == () else arr
 
 

@@ -178,6 +178,53 @@ def test_a_failed_identification_runs_the_nominal_plan(
     np.testing.assert_array_equal(run["q_M"], nominal["q_M"])  # exactly the nominal run
 
 
+@pytest.mark.parametrize("why", ["beyond the rating", "no feasible plan"])
+def test_a_payload_with_no_safe_plan_holds_the_start(
+    model: ReducedModel, plan: Trajectory, monkeypatch: pytest.MonkeyPatch, why: str
+) -> None:
+    """A payload identified but with no plan safe for it never starts the nominal plan: the
+    arm is held at the start, the controller re-armed for the payload, and the record says
+    so (a 2 kg payload read as 9 kg, or one no plan of the family or re-timing can carry)."""
+    import dataclasses
+
+    import flexsim.adaptive as adaptive
+    from flexsim.planners.family import PlanFamily
+
+    if why == "beyond the rating":
+        real = adaptive.identify_payload
+
+        def heavy(*a: object, **k: object) -> object:
+            return dataclasses.replace(real(*a, **k), mass=9.0)  # type: ignore[arg-type]
+
+        monkeypatch.setattr(adaptive, "identify_payload", heavy)
+    else:
+
+        def infeasible(*a: object, **k: object) -> None:
+            raise InfeasibleProblemError("no re-timing meets the bounds (a test)")
+
+        monkeypatch.setattr(adaptive, "retime", infeasible)
+        monkeypatch.setattr(PlanFamily, "plan_for", infeasible)
+    law = make_controller("ac", model)
+    opts = SimOptions(settle=0.6, hold=0.2)
+    run = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
+                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    rec = run.meta["adaptation"]
+    assert rec["held"] and not rec["fell_back"], rec
+    assert ("rated" if why == "beyond the rating" else "a test") in rec["reason"]
+    moving = ~run.phase("settle")
+    # the desired motion is the start itself, and the arm stays there
+    des = run["tcp_des"][moving]
+    np.testing.assert_allclose(des, np.broadcast_to(des[:1], des.shape), atol=1e-12)
+    # the line it did not run is 2.1 m long: the arm stays within centimetres of the start
+    # (re-armed for the rated 5 kg while carrying 2 it settles a few cm off), and re-armed
+    # for the payload it carries it comes back onto the start to within a millimetre
+    err = np.linalg.norm(run["tcp"][moving] - des, axis=1)
+    assert err.max() < 0.05
+    if why == "no feasible plan":
+        assert err[-1] < 1e-3
+    assert run.duration == pytest.approx(plan.duration)
+
+
 def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
     params: RobotParams, model: ReducedModel, plan: Trajectory
 ) -> None:

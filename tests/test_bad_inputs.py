@@ -41,6 +41,7 @@ def good(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
     target = folder / spec["path"]
+    target.parent.mkdir(parents=True, exist_ok=True)
     if spec.get("folder"):
         target.mkdir(parents=True, exist_ok=True)
         return
@@ -57,6 +58,12 @@ def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
         target.write_bytes(bytes.fromhex(spec["hex"]))
         return
     src = good[spec["from"]]
+    if "widen" in spec:  # one value replaced by a list of that many numbers
+        old, n = spec["widen"]
+        text = src.read_text()
+        assert old in text, old
+        target.write_text(text.replace(old, "[" + ", ".join(["1.0"] * n) + "]", 1))
+        return
     if "replace" in spec:
         old, new = spec["replace"]
         text = src.read_text()
@@ -130,8 +137,11 @@ def test_bad_input(case: dict[str, Any], good: dict[str, Path], tmp_path: Path) 
     assert res.returncode == case["exit"], (res.returncode, res.stderr)
     assert "Traceback" not in res.stderr
     assert re.search(case["message"], res.stderr), res.stderr
+    if "absent" in case:  # refused before it started: nothing written there
+        assert not (tmp_path / case["absent"]).exists()
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("flexsim: error:")]
-    assert len(lines) == 1, res.stderr  # one line says what is wrong
+    assert len(lines) == 1, res.stderr[:3000]  # one line says what is wrong,
+    assert len(lines[0]) <= 2500, lines[0][:3000]  # and a short one
 
 
 def test_readers_never_unpickle(tmp_path: Path, good: dict[str, Path]) -> None:

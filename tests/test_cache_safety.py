@@ -93,6 +93,51 @@ def test_cache_folders_are_private_and_unsafe_ones_are_not_used(
     assert "can be written by other users" in caplog.text
 
 
+def test_the_private_fallback_folder_is_removed_at_exit(tmp_path: Path) -> None:
+    """A run on an unsafe cache works in a private temporary folder and leaves none behind."""
+    unsafe = tmp_path / "open"
+    unsafe.mkdir(mode=0o777)
+    os.chmod(unsafe, 0o777)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    res = _run(unsafe, f"f{uuid.uuid4().hex[:8]}", env={"FLEXSIM_CACHE": str(unsafe),
+                                                        "TMPDIR": str(tmp)})  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "private folder" in res.stderr and "removed when it ends" in res.stderr
+    assert not any(p.name.startswith("flexsim-") for p in tmp.iterdir()), list(tmp.iterdir())
+    assert not any(unsafe.iterdir())  # nothing was written into the unsafe folder either
+
+
+def test_cache_info_and_clear_act_on_an_unsafe_cache_itself(tmp_path: Path) -> None:
+    """``cache info`` names the real folder and why it is unsafe; ``cache clear`` empties it,
+    removing a link without touching what it points to."""
+    root = tmp_path / "c"
+    (root / "plans").mkdir(parents=True)
+    (root / "plans" / "a.npz").write_bytes(b"x" * 1000)
+    keep = tmp_path / "elsewhere.txt"
+    keep.write_text("not the cache's")
+    (root / "plans" / "link.npz").symlink_to(keep)
+    (root / "plans" / "dangling.npz").symlink_to(tmp_path / "gone")
+    os.chmod(root, 0o777)
+    env = {**os.environ, "FLEXSIM_CACHE": str(root)}
+
+    def cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "flexsim", "cache", *args],
+                              capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+
+    res = cli("info", "--json")
+    assert res.returncode == 0, res.stderr
+    import json
+
+    data = json.loads(res.stdout)
+    assert data["root"] == str(root) and "can be written by other users" in data["unsafe"]
+    assert data["parts"]["plans"]["files"] == 1  # the regular file; links are not files
+    res = cli("clear")
+    assert res.returncode == 0, res.stderr
+    assert str(root) in res.stdout and "unsafe" in res.stderr
+    assert not any((root / "plans").iterdir()) and keep.read_text() == "not the cache's"
+
+
 def test_a_library_without_its_checksum_is_not_loaded(tmp_path: Path) -> None:
     lib = tmp_path / "x.so"
     lib.write_bytes(b"\x7fELF" + bytes(100))

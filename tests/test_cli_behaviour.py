@@ -252,3 +252,28 @@ def test_sigterm_leaves_no_file(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_a_signal_after_the_command_finished_changes_nothing() -> None:
+    """SIGTERM and Ctrl-C arriving once the command has returned (every output written) leave
+    the program's exit code the command's, without a traceback; in a library caller's
+    process ``main`` puts the previous SIGTERM handler back."""
+    script = (
+        "import os, signal, sys\n"
+        "import flexsim.cli as cli\n"
+        "before = signal.getsignal(signal.SIGTERM)\n"
+        "assert cli.main(['model', 'params', '--json']) == 0\n"
+        "assert signal.getsignal(signal.SIGTERM) is before\n"
+        "real = cli.main\n"
+        "def finished(argv=None, *, _last=False):\n"
+        "    code = real(['model', 'params', '--json'], _last=_last)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    return code\n"
+        "cli.main = finished\n"
+        "cli.entry()\n"
+    )
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr and "interrupted" not in res.stderr

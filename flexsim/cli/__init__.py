@@ -16,12 +16,33 @@ import sys
 import traceback
 import warnings
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from flexsim.cli.parser import build_parser
 
-__all__ = ["EXIT_INPUT", "EXIT_INTERNAL", "EXIT_PLAN", "EXIT_UNSTABLE", "exit_code", "main"]
+__all__ = [
+    "EXIT_INPUT",
+    "EXIT_INTERNAL",
+    "EXIT_PLAN",
+    "EXIT_UNSTABLE",
+    "entry",
+    "exit_code",
+    "main",
+]
 
 EXIT_INTERNAL, EXIT_INPUT, EXIT_PLAN, EXIT_UNSTABLE = 1, 2, 3, 4
+
+
+#: the longest error message printed whole [characters]; a longer one (a message quoting a
+#: huge value from a library) is cut in its middle
+MESSAGE_LIMIT = 2000
+
+
+def _cut(message: str) -> str:
+    if len(message) <= MESSAGE_LIMIT:
+        return message
+    cut = len(message) - MESSAGE_LIMIT
+    return f"{message[: MESSAGE_LIMIT - 500]} ... ({cut} characters cut) ... {message[-500:]}"
 
 
 def exit_code(error: BaseException) -> int:
@@ -59,7 +80,14 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def entry() -> NoReturn:
+    """The ``flexsim`` program: :func:`main`, and once it has returned (every output written),
+    a SIGTERM or Ctrl-C changes nothing: the exit code is the command's."""
+    code = main(_last=True)
+    sys.exit(code)
+
+
+def main(argv: Sequence[str] | None = None, *, _last: bool = False) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.version:
@@ -78,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # the library's warnings (e.g. a parameter file without its identified stiffness) as lines
     warnings.showwarning = lambda message, category, *rest, **kw: report.warn(str(message))
     # SIGTERM ends the run like Ctrl-C: every half-written file is removed on the way out
-    signal.signal(signal.SIGTERM, _terminate)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     module, name = args.handler.split(":")
     func: Callable[[argparse.Namespace, Reporter], int] = getattr(
         importlib.import_module(f"flexsim.cli.{module}"), name
@@ -98,13 +126,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.verbosity > 0:
                 traceback.print_exc()
             print(
-                f"flexsim: internal error: {type(e).__name__}: {e} (a bug; -v prints the "
-                "traceback)",
+                f"flexsim: internal error: {type(e).__name__}: {_cut(str(e))} (a bug; -v prints "
+                "the traceback)",
                 file=sys.stderr,
             )
         else:
-            print(f"flexsim: error: {e}", file=sys.stderr)
+            print(f"flexsim: error: {_cut(str(e))}", file=sys.stderr)
         return code
     finally:
+        if _last:  # the program ends with this command's code, whatever arrives now
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        else:
+            signal.signal(signal.SIGTERM, previous)
         root.removeHandler(report)
         warnings.showwarning = shown

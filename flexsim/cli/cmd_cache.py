@@ -1,16 +1,20 @@
 """``flexsim cache info|clear``: the compiled-code and plan caches (:mod:`flexsim.codegen`,
-:mod:`flexsim.planners.cases`) and the background compile, if one runs."""
+:mod:`flexsim.planners.cases`) and the background compile, if one runs.
+
+Both act on the cache folder itself (``$FLEXSIM_CACHE`` or the default), also when it is unsafe
+(another user can write it, so runs use a private temporary folder instead): ``info`` says why,
+``clear`` empties it; links are removed, never followed."""
 
 from __future__ import annotations
 
 import argparse
-import shutil
+import os
 import time
 from pathlib import Path
 from typing import Any
 
 from flexsim.atomic import pid_alive
-from flexsim.cache import cache_dir
+from flexsim.cache import cache_root, unsafe_reason
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
 
@@ -21,7 +25,10 @@ PARTS = {"codegen": "compiled CasADi functions and control loops", "plans": "pla
 
 
 def _size(folder: Path) -> tuple[int, int]:
-    files = [p for p in folder.rglob("*") if p.is_file()] if folder.exists() else []
+    """(files, bytes) of the regular files under ``folder``; links are not followed."""
+    files = [Path(here) / f for here, _, names in os.walk(folder, followlinks=False)
+             for f in names]  # fmt: skip
+    files = [p for p in files if p.is_file() and not p.is_symlink()]
     return len(files), sum(p.stat().st_size for p in files)
 
 
@@ -41,19 +48,28 @@ def background_job(codegen: Path) -> dict[str, Any] | None:
     }
 
 
+def _unsafe_note(root: Path) -> str | None:
+    why = unsafe_reason()
+    for name in PARTS:
+        why = why or unsafe_reason(name)
+    return None if why is None else f"unsafe: {why}; runs use a private temporary folder instead"
+
+
 def info(args: argparse.Namespace, report: Reporter) -> int:
-    root = cache_dir()
+    root = cache_root()
+    unsafe = _unsafe_note(root)
     parts: dict[str, dict[str, Any]] = {}
     for name, what in PARTS.items():
         n, size = _size(root / name)
         parts[name] = {"path": str(root / name), "files": n, "bytes": size, "holds": what}
     job = background_job(root / "codegen")
     failed = sorted(p.name for p in (root / "codegen").glob("*.failed"))
-    data = {"root": str(root), "parts": parts, "background_compile": job, "failed": failed}
+    data = {"root": str(root), "unsafe": unsafe, "parts": parts, "background_compile": job,
+            "failed": failed}  # fmt: skip
     if args.json:
         print_json(data, units={"bytes": "B", "age_s": "s"})
         return 0
-    print(f"cache: {root} (FLEXSIM_CACHE sets it)")
+    print(f"cache: {root} (FLEXSIM_CACHE sets it)" + (f"; {unsafe}" if unsafe else ""))
     for name, p in parts.items():
         print(f"  {name:<8} {p['files']:>5} files {p['bytes'] / 1e6:9.1f} MB  {p['holds']}")
     if job is None:
@@ -68,7 +84,10 @@ def info(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def clear(args: argparse.Namespace, report: Reporter) -> int:
-    root = cache_dir()
+    root = cache_root()
+    unsafe = _unsafe_note(root)
+    if unsafe:
+        report(f"{root}: {unsafe}; clearing it")
     names = ["plans"] if args.plans else ["codegen"] if args.codegen else list(PARTS)
     job = background_job(root / "codegen")
     keep: set[Path] = set()
@@ -81,17 +100,23 @@ def clear(args: argparse.Namespace, report: Reporter) -> int:
     freed = 0
     for name in names:
         folder = root / name
-        if not folder.exists():
+        if folder.is_symlink() or not folder.is_dir():
             continue
-        for p in sorted(folder.rglob("*"), reverse=True):
-            if p in keep or any(p in k.parents for k in keep):
-                continue
-            if p.is_symlink():  # the link itself, never what it points to (if anything)
+        # bottom up, links never followed: a link is removed, not what it points to
+        for here, dirs, files in os.walk(folder, topdown=False, followlinks=False):
+            base = Path(here)
+            for f in files:
+                p = base / f
+                if p in keep:
+                    continue
+                if not p.is_symlink():
+                    freed += p.stat().st_size
                 p.unlink()
-            elif p.is_file():
-                freed += p.stat().st_size
-                p.unlink()
-            elif p.is_dir():
-                shutil.rmtree(p, ignore_errors=True)
+            for d in dirs:
+                p = base / d
+                if p.is_symlink():
+                    p.unlink()
+                elif not any(p == k or p in k.parents for k in keep):
+                    p.rmdir()
     print(f"cleared {', '.join(names)} in {root}: {freed / 1e6:.1f} MB")
     return 0

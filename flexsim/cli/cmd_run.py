@@ -120,6 +120,10 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     if a is not None:
         if a["fell_back"]:
             print(f"adaptive: fell back to the nominal plan ({a.get('reason', '')})")
+        elif a.get("held"):
+            print(f"adaptive: payload {a['payload_identified_kg']:.3f} kg, no plan is safe for "
+                  f"it ({a.get('reason', '')}): the arm held at the start, the motion not "
+                  "started")  # fmt: skip
         else:
             print(
                 f"adaptive: payload {a['payload_identified_kg']:.3f} +- "

@@ -34,6 +34,7 @@ def pareto(args: argparse.Namespace, report: Reporter) -> int:
 def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.adaptive import ADAPTIVE_SETTLE
     from flexsim.experiments.mismatch import StudyConfig, run_study, study_trajectories
+    from flexsim.experiments.mismatch_report import compare_studies
     from flexsim.experiments.mismatch_report import report as write_report
     from flexsim.experiments.study_exec import check_connect_timeout
     from flexsim.planners.cases import CASES
@@ -57,6 +58,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     for other in args.compare:
         if not (other / "summary.json").is_file():
             raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")
+    compare_studies(args.compare)  # each one readable, before the study runs
     folder = args.out / ("mismatch_adaptive" if args.adaptive else "mismatch")
     run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
               connect_timeout=check_connect_timeout(args.connect_timeout),
