@@ -98,7 +98,7 @@ def main(grids: list[int]) -> list[dict[str, object]]:
                     t0 = time.perf_counter()
                     try:
                         res = (plan_pctom(model, path, opts) if kind == "pctom"
-                               else plan_ptptom(model, q0, q1, opts))  # fmt: skip
+                               else plan_ptptom(model, opts, start_q=q0, end_q=q1))  # fmt: skip
                         row = {"t_e": res.t_e, "iterations": res.iterations,
                                "build_s": res.build_s, "solve_s": res.solve_s}  # fmt: skip
                     except PlanningError as e:

@@ -46,7 +46,7 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
               "warm": PlannerOptions()}  # fmt: skip
     planners: dict[str, Callable[..., PlanResult]] = {
         "pctom": lambda m, o, **kw: plan_pctom(m, line, o, **kw),
-        "ptptom": lambda m, o, **kw: plan_ptptom(m, q0, q1, o, **kw),
+        "ptptom": lambda m, o, **kw: plan_ptptom(m, o, start_q=q0, end_q=q1, **kw),
     }
     rows: list[dict[str, object]] = []
     for kind, plan in planners.items():

@@ -30,7 +30,7 @@ def main(kind: str, grids: list[int]) -> list[dict[str, object]]:
             opts = PlannerOptions(N=N, elastic_limits=elastic)
             try:
                 r = plan_pctom(model, path, opts) if kind == "pctom" else plan_ptptom(
-                    model, q0, q1, opts)  # fmt: skip
+                    model, opts, start_q=q0, end_q=q1)  # fmt: skip
                 row: dict[str, object] = {"t_e": r.t_e, "iterations": r.iterations,
                                           "solve_s": r.solve_s}  # fmt: skip
             except PlanningError as e:

@@ -189,18 +189,28 @@ def nrms(meas: FloatArray, ref: FloatArray) -> FloatArray:
 
 
 def save_figure(fig: Any, path: Path, *, pdf: bool = False) -> Path:
-    """Write ``path`` (PNG) and, with ``pdf``, the same figure beside it as PDF; atomically."""
+    """Write ``path`` (PNG) and, with ``pdf``, the same figure beside it as PDF; atomically,
+    and both or neither: where one cannot be written (a full disk) the other is removed."""
     outs = [("png", path)] + ([("pdf", path.with_suffix(".pdf"))] if pdf else [])
+    rendered = []
     for fmt, p in outs:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=120)
-        data = buf.getvalue()
-
-        def write(f: IO[bytes], data: bytes = data) -> None:
-            f.write(data)
-
-        atomic_write(p, write)
+        rendered.append((p, buf.getvalue()))
     plt.close(fig)
+    written: list[Path] = []
+    try:
+        for p, data in rendered:
+
+            def write(f: IO[bytes], data: bytes = data) -> None:
+                f.write(data)
+
+            atomic_write(p, write)
+            written.append(p)
+    except BaseException:
+        for p in written:
+            p.unlink(missing_ok=True)
+        raise
     return path
 
 

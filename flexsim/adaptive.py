@@ -364,4 +364,4 @@ def replan_mode_aware(
     _, (a, b) = kin.fk(np.stack([q0, q1]))
     here = model.with_path(a, b)
     opts = mode_aware_options(here, "ptptom", base, rule)
-    return plan_ptptom(here, q0, q1, opts).trajectory
+    return plan_ptptom(here, opts, start_q=q0, end_q=q1).trajectory

@@ -180,6 +180,8 @@ def recording(
     Raises:
         ViewerUnavailableError: ``spawn`` without a display, or nothing listening at
             ``connect`` (or where a spawned viewer should be after 10 s).
+        OSError: the file could not be written (a full disk: rerun's file writer stops),
+            naming it; nothing of it is left.
     """
     check_viewer(spawn=spawn, connect=connect)
     rec = rr.RecordingStream(application_id=name)
@@ -203,8 +205,13 @@ def recording(
     rec.set_sinks(*sinks)  # type: ignore[arg-type]
     try:
         yield rec
-        rec.flush()
-        rec.disconnect()
+        try:
+            rec.flush()
+            rec.disconnect()
+        except RuntimeError as e:  # rerun's file writer stopped (ENOSPC, a removed folder)
+            if part is None:
+                raise
+            raise OSError(f"cannot write the recording {path}: {e} (is the disk full?)") from None
         if part is not None:
             os.replace(part, Path(path))  # type: ignore[arg-type]
     finally:

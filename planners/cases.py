@@ -72,8 +72,8 @@ def plan_case(
     if c.kind == "pctom":
         return plan_pctom(model, FlexPath.from_params(params), opts, progress=progress,
                           warm_start=warm_start)  # fmt: skip
-    kin = model.kinematics
-    return plan_ptptom(model, kin.ik(params.path.start), kin.ik(params.path.end), opts,
+    # the IK of the parameter file's TCP points (the elbow branch of flexsim.kinematics)
+    return plan_ptptom(model, opts, start_tcp=params.path.start, end_tcp=params.path.end,
                        progress=progress, warm_start=warm_start)  # fmt: skip
 
 

@@ -12,9 +12,11 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from flexsim.path import Path
 from flexsim.planners.bounds import bound_names, minimal_polynomial_duration, plan_limits
+from flexsim.planners.endpoints import pctom_path
 from flexsim.planners.polynomial import PathPolynomial
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions
 from flexsim.planners.problems import pctom_problem
@@ -49,22 +51,30 @@ def check_static_feasibility(
 
 def plan_pctom(
     model: ReducedModel,
-    path: Path,
+    path: Path | None = None,
     options: PlannerOptions | None = None,
     *,
+    start_tcp: ArrayLike | None = None,
+    end_tcp: ArrayLike | None = None,
     warm_start: PlanResult | None = None,
     dt: float | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> PlanResult:
-    """Minimum-time motion along ``path`` (eq. 29).
+    """Minimum-time motion along ``path`` (eq. 29), or along the straight TCP line from
+    ``start_tcp`` to ``end_tcp`` [m] (eq. 32; :mod:`flexsim.planners.endpoints`).
 
     Returns a :class:`PlanResult` whose trajectory is sampled every ``dt`` (default the 400 us
     control cycle) exactly, with the dense re-check of every bound.
 
     Raises:
+        TypeError: a path and TCP points, or neither; ``options`` not PlannerOptions.
+        ValueError: bad TCP points or a line out of reach.
         InfeasibleProblemError: a bound that gravity alone violates on the path.
         PlanningError: IPOPT did not converge.
     """
+    if options is not None and not isinstance(options, PlannerOptions):
+        raise TypeError(f"options must be PlannerOptions, got {type(options).__name__}")
+    path = pctom_path(model, path, start_tcp, end_tcp)
     options = options or PlannerOptions()
     limits = plan_limits(model, options)
     names = bound_names(options, limits)

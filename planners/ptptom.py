@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from flexsim.planners.bounds import bound_names, minimal_polynomial_duration, plan_limits
+from flexsim.planners.endpoints import joint_ends
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.problems import ptptom_problem
 from flexsim.planners.results import PlanResult, make_result
@@ -26,22 +27,32 @@ __all__ = ["plan_ptptom", "ptptom_problem"]
 
 def plan_ptptom(
     model: ReducedModel,
-    q_start: ArrayLike,
-    q_end: ArrayLike,
     options: PlannerOptions | None = None,
     *,
+    start_q: ArrayLike | None = None,
+    end_q: ArrayLike | None = None,
+    start_tcp: ArrayLike | None = None,
+    end_tcp: ArrayLike | None = None,
     warm_start: PlanResult | None = None,
     dt: float | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> PlanResult:
-    """Minimum-time rest-to-rest motion between two link-angle vectors (eq. 31).
+    """Minimum-time rest-to-rest motion (eq. 31), each end given as link angles (``start_q=``,
+    ``end_q=`` [rad]) or as a TCP point (``start_tcp=``, ``end_tcp=`` [m], by the analytic IK):
+    exactly one way per end, never guessed (:mod:`flexsim.planners.endpoints`).
 
     Raises:
-        ValueError: equal end points.
+        TypeError: an end given both ways or not at all, ``options`` not PlannerOptions.
+        ValueError: equal end points, not three numbers, a TCP point out of reach.
         InfeasibleProblemError: no polynomial reference meets the bounds (e.g. gravity alone
             exceeds a bound at an end point).
         PlanningError: IPOPT did not converge.
     """
+    if options is not None and not isinstance(options, PlannerOptions):
+        raise TypeError(f"options must be PlannerOptions, got {type(options).__name__}; the end "
+                        "points are keywords: start_q=/end_q= or start_tcp=/end_tcp=")  # fmt: skip
+    q_start, q_end = joint_ends(model, start_q=start_q, end_q=end_q, start_tcp=start_tcp,
+                                end_tcp=end_tcp)  # fmt: skip
     options = options or PlannerOptions()
     limits = plan_limits(model, options)
     names = bound_names(options, limits)

@@ -277,3 +277,57 @@ def test_a_signal_after_the_command_finished_changes_nothing() -> None:
                          timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert "Traceback" not in res.stderr and "interrupted" not in res.stderr
+
+
+def test_a_recording_that_cannot_be_written_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """rerun's file writer stopping (what a full disk does) is exit 2 naming the recording,
+    and neither the recording nor the run log written before it is left."""
+    import rerun as rr
+
+    from flexsim.cli import main
+
+    poly = tmp_path / "poly.npz"
+    assert main(["plan", "poly", "--duration", "0.3", "--out", str(poly), "-q"]) == 0
+
+    def stopped(self: object, *a: object, **k: object) -> None:
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", stopped)
+    out, rrd = tmp_path / "run.npz", tmp_path / "run.rrd"
+    code = main(["simulate", str(poly), "--controller", "pd", "--plant", "reduced", "--settle",
+                 "0.05", "--hold", "0.05", "--out", str(out), "--rrd", str(rrd), "-q"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert f"cannot write the recording {rrd}" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["poly.npz"]
+
+
+def test_a_figure_is_written_whole_or_not_at_all(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The PDF failing (a full disk) after the PNG was written removes the PNG too."""
+    import errno
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flexsim import atomic
+    from flexsim.experiments import common
+
+    real = atomic.atomic_write
+
+    def full_for_pdf(path: Path, *a: object, **k: object) -> object:
+        if Path(path).suffix == ".pdf":
+            raise OSError(errno.ENOSPC, f"cannot write {path}: No space left on device")
+        return real(path, *a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(common, "atomic_write", full_for_pdf)
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    with pytest.raises(OSError, match=r"fig\.pdf"):
+        common.save_figure(fig, tmp_path / "fig.png", pdf=True)
+    assert not list(tmp_path.iterdir())

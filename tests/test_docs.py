@@ -55,6 +55,18 @@ def test_readme_python_example_runs(tmp_path: Path) -> None:
     assert 0.3 < t_e < 2.0 and residual >= 0.0
 
 
+def test_planners_python_example_runs(tmp_path: Path) -> None:
+    """docs/planners.md's example: both ways of giving PTPTOM's ends plan the same motion."""
+    code = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "planners.md").read_text(),
+                     flags=re.S)  # fmt: skip
+    assert code is not None
+    src = code.group(1).replace("PlannerOptions(N=200)", "PlannerOptions(N=30)")
+    r = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    ptp, same, line = (float(v) for v in r.stdout.split())
+    assert ptp == same and 0.3 < ptp < line < 2.0  # the straight line is slower than free motion
+
+
 def test_no_work_period_in_the_tree() -> None:
     pattern = re.compile(r"\bsession \d|\bsessions? [0-9]+-[0-9]+|\bin session\b", re.I)
     bad = []

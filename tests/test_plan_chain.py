@@ -20,8 +20,8 @@ from flexsim.trajectory import Trajectory, TrajectoryFileError
 
 @pytest.fixture(scope="module")
 def ptp(model: ReducedModel) -> PlanResult:
-    kin, p = model.kinematics, model.params.path
-    return plan_ptptom(model, kin.ik(p.start), kin.ik(p.end), PlannerOptions(N=30))
+    p = model.params.path
+    return plan_ptptom(model, PlannerOptions(N=30), start_tcp=p.start, end_tcp=p.end)
 
 
 @pytest.fixture(scope="module")

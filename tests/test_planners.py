@@ -44,7 +44,7 @@ def fast_plans(
         opts = PlannerOptions(N=N_FAST, elastic_limits=elastic)
         tag = "elastic" if elastic else "none"
         out[f"pctom_{tag}"] = plan_pctom(model, line, opts)
-        out[f"ptptom_{tag}"] = plan_ptptom(model, *ends, opts)
+        out[f"ptptom_{tag}"] = plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1])
     return out
 
 
@@ -164,7 +164,7 @@ def warm_every_row(
     """The reference of the screening tests: the 180 N m warm start with every row."""
     ref = fast_plans["ptptom_elastic"]
     options = replace(ref.options, screen_margin=None)
-    return plan_ptptom(_tighter(model), *ends, options, warm_start=ref)
+    return plan_ptptom(_tighter(model), options, start_q=ends[0], end_q=ends[1], warm_start=ref)
 
 
 def test_screened_warm_start_reaches_the_full_optimum(
@@ -177,7 +177,7 @@ def test_screened_warm_start_reaches_the_full_optimum(
     same optimum as with every row, in a smaller NLP, and every row holds."""
     ref = fast_plans["ptptom_elastic"]
     tighter = _tighter(model)
-    screened = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    screened = plan_ptptom(tighter, ref.options, start_q=ends[0], end_q=ends[1], warm_start=ref)
     every = warm_every_row
     rows = [r.trajectory.meta["screen"] for r in (screened, every)]
     assert len(rows[0]) == 1 and len(rows[1]) == 1  # one round each
@@ -211,7 +211,7 @@ def test_screening_adds_a_row_it_left_out_and_that_binds(
     monkeypatch.setattr(transcription.Rows, "near", near)
     ref = fast_plans["ptptom_elastic"]
     tighter = _tighter(model)
-    res = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    res = plan_ptptom(tighter, ref.options, start_q=ends[0], end_q=ends[1], warm_start=ref)
     rounds = res.trajectory.meta["screen"]
     assert len(rounds) == 2 and len(calls) == 1
     assert res.iterations == sum(r["iterations"] for r in rounds)
@@ -240,7 +240,7 @@ def test_a_failed_screened_round_is_solved_again_with_every_row(
     monkeypatch.setattr(solve, "nlp_solver", solver)
     ref = fast_plans["ptptom_elastic"]
     tighter = _tighter(model)
-    res = plan_ptptom(tighter, *ends, ref.options, warm_start=ref)
+    res = plan_ptptom(tighter, ref.options, start_q=ends[0], end_q=ends[1], warm_start=ref)
     rounds = res.trajectory.meta["screen"]
     assert [r["status"] for r in rounds] == ["Maximum_Iterations_Exceeded", "Solve_Succeeded"]
     assert rounds[0]["rows"] < rounds[1]["rows"] and res.iterations == 2 + rounds[1]["iterations"]
@@ -341,7 +341,7 @@ def test_bound_below_gravity_is_infeasible(params: RobotParams, line: Path) -> N
 
 def test_equal_end_points(model: ReducedModel, ends: tuple[np.ndarray, np.ndarray]) -> None:
     with pytest.raises(ValueError, match="end points are equal"):
-        plan_ptptom(model, ends[0], ends[0])
+        plan_ptptom(model, start_q=ends[0], end_q=ends[0])
 
 
 def test_not_converging_names_status_and_constraint(model: ReducedModel, line: Path) -> None:
@@ -369,7 +369,11 @@ def test_bad_options() -> None:
 def test_default_grid(model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray],
                       kind: str, elastic: bool) -> None:  # fmt: skip
     opts = PlannerOptions(elastic_limits=elastic)
-    res = plan_pctom(model, line, opts) if kind == "pctom" else plan_ptptom(model, *ends, opts)
+    res = (
+        plan_pctom(model, line, opts)
+        if kind == "pctom"
+        else plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1])
+    )
     _check_solution(res)
 
 
@@ -392,3 +396,37 @@ def test_mesh_refinement_reaches_the_same_optimum(
     res = plan_pctom(model, line, PlannerOptions(N=N_FAST, coarse_N=25))
     assert res.t_e == pytest.approx(ref.t_e, rel=1e-4)
     _check_solution(res)
+
+
+def test_the_ends_of_a_motion_are_said_explicitly(model: ReducedModel) -> None:
+    """PTPTOM's ends as TCP points plan exactly the motion of their IK's link angles; an end
+    given both ways or not at all, options in the end points' place, a PCTOM path that is not
+    a Path: each a TypeError naming what to give; a point out of reach names itself."""
+    from flexsim.kinematics import UnreachableError
+    from flexsim.path import Path
+
+    opts = PlannerOptions(N=20)
+    a, b = np.array([1.3, -0.3, -0.4]), np.array([1.2, 0.8, 0.4])
+    by_tcp = plan_ptptom(model, opts, start_tcp=a, end_tcp=b)
+    q0, q1 = model.kinematics.ik(np.stack([a, b]))
+    by_q = plan_ptptom(model, opts, start_q=q0, end_q=q1)
+    assert by_tcp.t_e == by_q.t_e
+    np.testing.assert_array_equal(by_tcp.trajectory.q_A, by_q.trajectory.q_A)
+    with pytest.raises(TypeError, match=r"start_q= .* or start_tcp= .*got both"):
+        plan_ptptom(model, opts, start_q=q0, start_tcp=a, end_q=q1)
+    with pytest.raises(TypeError, match=r"end_q= .* or end_tcp= .*got neither"):
+        plan_ptptom(model, opts, start_q=q0)
+    with pytest.raises(TypeError, match="options must be PlannerOptions, got ndarray"):
+        plan_ptptom(model, q0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"start_q .* three finite numbers"):
+        plan_ptptom(model, opts, start_q=[0.1, 0.2], end_q=q1)
+    with pytest.raises(UnreachableError):
+        plan_ptptom(model, opts, start_tcp=[5.0, 0.0, 0.0], end_tcp=b)
+    line = plan_pctom(model, options=opts, start_tcp=a, end_tcp=b)
+    assert line.t_e == plan_pctom(model, Path.line(a, b, model.kinematics), opts).t_e
+    with pytest.raises(TypeError, match=r"path must be a flexsim.path.Path, got ndarray"):
+        plan_pctom(model, a, opts)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="got both a path and TCP points"):
+        plan_pctom(model, Path.line(a, b, model.kinematics), opts, start_tcp=a, end_tcp=b)
+    with pytest.raises(TypeError, match="got neither"):
+        plan_pctom(model, None, opts)

@@ -32,7 +32,10 @@ def shaped(
     model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray]
 ) -> dict[str, PlanResult]:
     opts = PlannerOptions(N=N_FAST, shaper=SHAPER, limits={"ddQ_A": 2.5e4})
-    return {"pctom": plan_pctom(model, line, opts), "ptptom": plan_ptptom(model, *ends, opts)}
+    return {
+        "pctom": plan_pctom(model, line, opts),
+        "ptptom": plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1]),
+    }
 
 
 @pytest.mark.parametrize("kind", ["pctom", "ptptom"])
@@ -67,7 +70,7 @@ def test_warm_start_of_a_shaped_plan_solves_on_its_grid(
 ) -> None:
     prev = shaped["ptptom"]
     opts = PlannerOptions(N=N_FAST, shaper=SHAPER, limits={"ddQ_A": 2.5e4, "Q_A": 183.0})
-    res = plan_ptptom(model, *ends, opts, warm_start=prev)
+    res = plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1], warm_start=prev)
     rounds = res.trajectory.meta["shaper"]["rounds"]
     assert rounds[0]["N"] == prev.trajectory.meta["N"]  # the earlier plan's grid, no estimate
     assert res.iterations < prev.iterations

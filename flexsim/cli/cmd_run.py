@@ -83,10 +83,14 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     out = run.save(args.out)
     rrd = None
     if args.rrd or args.spawn or args.connect:
-        rrd = record_runs(
-            {args.plant: (run, robot)}, path=args.rrd, kinematics=model.kinematics,
-            params=params, spawn=args.spawn, connect=args.connect,
-        )  # fmt: skip
+        try:
+            rrd = record_runs(
+                {args.plant: (run, robot)}, path=args.rrd, kinematics=model.kinematics,
+                params=params, spawn=args.spawn, connect=args.connect,
+            )  # fmt: skip
+        except BaseException:
+            out.unlink(missing_ok=True)  # the run log and its recording: both or neither
+            raise
     held = run.t[-1] - run.duration >= RESIDUAL_WINDOW - 1e-9
     low, high = residual_bands(run) if held else (None, None)
     summary = {
