@@ -65,6 +65,9 @@ ELASTIC_SCALES = (0.7, 0.85, 1.0, 1.25, 1.6, 2.2)
 DDQ_BOUNDS: tuple[float | None, ...] = (None, 3.0e4, 2.5e4, 2.0e4)
 #: residual-vibration levels the summary answers at [m/s^2]
 LEVELS = (0.3, 1.0, 3.0)
+#: a reference whose worst excess over the paper's bounds is at most this [% of the bound]
+#: keeps them (the plans' own dense-sample excess is below 0.1 %)
+BOUND_KEPT_PCT = 0.5
 PAPER_BOUNDS = ("Q_M_motor", "dq_M", "d3q_A", "Q_A", "dQ_A")
 PROBLEMS = {"path": "pctom", "ptp": "ptptom"}
 
@@ -278,13 +281,20 @@ def answers(points: list[dict[str, Any]]) -> dict[str, Any]:
         per: dict[str, Any] = {}
         for level in LEVELS:
             best = fastest(points, problem, level)
-            keeping = {f: p for f, p in best.items() if p["bound_excess_pct"] <= 0.5}
+            # each family's fastest point that keeps the bounds, which need not be its fastest
+            keeping = fastest([p for p in points if p["bound_excess_pct"] <= BOUND_KEPT_PCT],
+                              problem, level)  # fmt: skip
             keys = ("label", "t_e", "residual_vibration", "bound_excess_pct")
             entry: dict[str, Any] = {
                 "fastest_per_family": {f: {k: p[k] for k in keys} for f, p in best.items()},
                 "fastest_family": min(best, key=lambda f: best[f]["t_e"]) if best else None,
                 "fastest_family_within_bounds": (
                     min(keeping, key=lambda f: keeping[f]["t_e"]) if keeping else None
+                ),
+                "fastest_within_bounds": (
+                    {k: min(keeping.values(), key=lambda p: p["t_e"])[k] for k in keys}
+                    if keeping
+                    else None
                 ),
             }
             e = best.get("elastic")
@@ -340,6 +350,11 @@ def _figure(points: list[dict[str, Any]], quick: bool, grid: int) -> Any:
     return fig
 
 
+def _cell(text: str) -> str:
+    """``text`` for a markdown table cell: a ``|`` (as in ``|Q_A|``) would end the cell."""
+    return text.replace("|", "\\|")
+
+
 def _markdown(summary: dict[str, Any]) -> str:
     pts = summary["points"]
     lines = [
@@ -362,7 +377,7 @@ def _markdown(summary: dict[str, Any]) -> str:
         ]
         for p in sorted((p for p in pts if p["problem"] == problem), key=lambda p: p["t_e"]):
             lines.append(
-                f"| {p['family']} | {p['label']} | {p['t_e']:.4f} | "
+                f"| {p['family']} | {_cell(p['label'])} | {p['t_e']:.4f} | "
                 f"{p['residual_vibration']:.3f} | {p['rms_tcp_acc_error']:.3f} | "
                 f"{p['max_sigma_b_ratio']:.2f} / {p['max_sigma_b_combined_ratio']:.2f} | "
                 f"{p['max_abs_dQ_A']:.0f} | {p['bound_excess_pct']:+.1f} |"
@@ -374,9 +389,12 @@ def _markdown(summary: dict[str, Any]) -> str:
                 continue
             ranked = sorted(a["fastest_per_family"].items(), key=lambda kv: kv[1]["t_e"])
             fams = ", ".join(f"{f} {v['t_e']:.4f} s" for f, v in ranked)
+            w = a.get("fastest_within_bounds")
+            within = (f"{a['fastest_family_within_bounds']} ({w['label']}, {w['t_e']:.4f} s)"
+                      if w else "none")  # fmt: skip
             text = (
                 f"- <= {level} m/s^2: fastest {a['fastest_family']}; within the paper's "
-                f"bounds {a['fastest_family_within_bounds']} (fastest per family: {fams})"
+                f"bounds {within} (fastest per family: {fams})"
             )
             if "elastic_vs_shaping" not in a and "elastic_least_vibration" in a:
                 low = a["elastic_least_vibration"]

@@ -155,7 +155,13 @@ def sigma_b_combined(run: RunLog, params: RobotParams) -> FloatArray:
 
 
 def case_metrics(run: RunLog, params: RobotParams) -> dict[str, Any]:
-    """Every metric of the module doc for one run (floats and per-axis lists)."""
+    """Every metric of the module doc for one run, by name: ``rms_tcp_acc_error``,
+    ``residual_vibration`` (+ ``_per_axis``), ``residual_low`` / ``residual_high`` (the split at
+    :data:`RESIDUAL_BAND_EDGE`), ``residual_axis_share``, ``stop_error`` [m/s^2];
+    ``max_abs_Q_A``, ``max_abs_Q_A_est`` [N m] and ``max_abs_dQ_A``, ``max_abs_dQ_A_est``
+    [N m/s] per axis, after the settle phase; ``max_sigma_b_ratio`` (eq. 34, true and
+    ``_est`` from the IMU-based Q_A) and ``max_sigma_b_combined_ratio`` (the tube corner, both
+    directions) as fractions of sigma_max. Floats, and lists of three for the per-axis ones."""
     smax = params.tube.sigma_max
     comb = sigma_b_combined(run, params)
     combined = float(np.max(max_abs(comb, run)) / smax) if comb.shape[1] else float("nan")

@@ -70,6 +70,13 @@ class RunLogFileError(ValueError):
 
 @dataclass(frozen=True)
 class RunLog:
+    """One closed-loop run, every control cycle (the module doc lists the fields and their
+    units, :data:`RUN_UNITS`): ``run["a2"]`` is a field, ``run.t`` the times (0 at the start
+    of the motion), ``run.duration`` the motion's t_e, ``run.phase("settle" | "motion" |
+    "hold")`` a mask of the cycles in that phase, ``run.meta`` how it was made (controller,
+    plant, options, timings, an adaptive run's ``adaptation``). :func:`flexsim.sim.simulate`
+    makes one; :meth:`save` and :meth:`load` keep it as ``.npz``."""
+
     t: FloatArray
     fields: dict[str, FloatArray]  # RUN_FIELDS -> (n, 3), bending moments (n, nodes)
     qpos: FloatArray | None = None

@@ -45,3 +45,25 @@ def test_answers() -> None:
     assert at1["elastic_least_vibration"]["residual_vibration"] == 1.1
     assert a["0.3"]["fastest_family"] == "elastic_shaped"
     assert answers(POINTS)["path"]["0.3"]["fastest_family"] == "polynomial"
+
+
+def test_within_the_bounds_is_each_familys_fastest_point_that_keeps_them() -> None:
+    """A family whose fastest point breaks the bounds may still have a slower one that keeps
+    them and beats every other family: that point is the answer, named with its label."""
+    points = [*POINTS, _p("elastic", 0.64, 2.9, label="|Q_A|,|dQ_A| x0.9")]
+    at3 = answers(points)["ptp"]["3.0"]
+    assert at3["fastest_family_within_bounds"] == "elastic"
+    assert at3["fastest_within_bounds"]["label"] == "|Q_A|,|dQ_A| x0.9"
+    points.append(_p("shaped", 0.60, 2.0, excess=0.3, label="shaped, bounds kept"))
+    at3 = answers(points)["ptp"]["3.0"]
+    # shaped's fastest (0.56 s) breaks the bounds by 450 %; its 0.60 s point keeps them and
+    # beats elastic's 0.64 s
+    assert at3["fastest_per_family"]["shaped"]["t_e"] == 0.56
+    assert at3["fastest_family_within_bounds"] == "shaped"
+    assert at3["fastest_within_bounds"]["t_e"] == 0.60
+
+
+def test_a_label_with_bars_stays_in_its_table_cell() -> None:
+    from flexsim.experiments.pareto import _cell
+
+    assert _cell("|Q_A| x1") == "\\|Q_A\\| x1"

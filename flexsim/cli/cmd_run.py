@@ -151,10 +151,13 @@ def modes(args: argparse.Namespace, report: Reporter) -> int:
     robot = build_robot(params, MjcfOptions(timestep=float(params.sensors.control_cycle)))
     law = None if args.controller == "none" else make_controller(args.controller, model)
     sigmas = [0.5] if args.points == 1 else [k / (args.points - 1) for k in range(args.points)]
-    poses = modes_along_path(
-        robot, model, sigmas, law=law, sensor_delay=args.delay, n_modes=args.modes,
-        max_frequency_hz=args.max_frequency,
-    )  # fmt: skip
+    poses = []
+    for i, s in enumerate(sigmas):  # one pose at a time, so the progress says where it is
+        report(f"modes at sigma = {s:.3f} ({i + 1} of {len(sigmas)})")
+        poses += modes_along_path(
+            robot, model, [s], law=law, sensor_delay=args.delay, n_modes=args.modes,
+            max_frequency_hz=args.max_frequency,
+        )  # fmt: skip
     if args.json:
         print_json({"controller": args.controller, "poses": [p.as_dict() for p in poses]},
                    units={"frequency_hz": "Hz", "q_A": "rad"})  # fmt: skip
