@@ -54,9 +54,16 @@ def _case_label(case: str) -> str:
 
 
 def _noise_band(n: int) -> float:
-    """|rho| a Spearman rank correlation reaches by chance (no relation, 95 %) with n samples:
-    1.96 / sqrt(n - 1)."""
-    return 1.96 / math.sqrt(max(n - 1, 1))
+    """|rho| a Spearman rank correlation reaches by chance (no relation, two-sided 95 %) with n
+    samples: t / sqrt(n - 2 + t^2), t the Student-t quantile with n - 2 degrees of freedom
+    (about 1.96 / sqrt(n - 1) for many samples, and below 1 for few, where that one is not);
+    1 for n <= 3, where no rank correlation is beyond chance."""
+    if n <= 3:
+        return 1.0
+    from scipy.stats import t as student
+
+    q = float(student.ppf(0.975, n - 2))
+    return q / math.sqrt(n - 2 + q * q)
 
 
 def _columns(rows: list[dict[str, str]], case: str, names: list[str]) -> dict[str, np.ndarray]:
@@ -142,7 +149,9 @@ def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str,
         ax.axvline(0.0, color="k", lw=0.6)
         ax.axvspan(-band, band, color="0.9", zorder=0, label=f"chance level, |rho| < {band:.2f}")
         ax.set_xlim(-1, 1)
-        ax.set_title(f"rank correlation with the {TITLES[m]}", fontsize=9)
+        # short enough for the panel beside its long tick labels (the full title was cut)
+        short = {"residual_vibration": "residual vibration", "max_sigma_b_ratio": "bending stress"}
+        ax.set_title(f"rank correlation: {short[m]}", fontsize=9)
         ax.tick_params(labelsize=7)
         ax.legend(loc="lower right", fontsize=7)
     fig.suptitle(f"Model mismatch: {config.samples} samples (seed {config.seed}), AC on the "
@@ -205,7 +214,7 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         ranked = ", ".join(f"{p} {v:+.2f}" for p, v in s.items())
         lines.append(f"- {m}: {ranked}")
     lines += ["", "## Per case (median / 95th percentile)", "",
-              "| case | " + " | ".join(SHOWN) + " |",
+              "| case | " + " | ".join(f"{m} [{u}]" for m, u in SHOWN.items()) + " |",
               "| --- |" + " --- |" * len(SHOWN)]  # fmt: skip
     for c, st in a["stats"].items():
         cells = [

@@ -138,3 +138,15 @@ def test_mode_aware_cases_run_in_a_study(tmp_path: Path) -> None:
     assert float(rows[0]["t_e"]) == pytest.approx(traj.duration)
     with pytest.raises(ValueError, match="unknown case"):
         StudyConfig(cases=("pctom_shaped",))
+
+
+def test_the_chance_band_of_a_rank_correlation_is_below_one() -> None:
+    """With few samples the 95 % chance band of |rho| approaches 1 but never passes it (the
+    normal approximation 1.96 / sqrt(n - 1) gave 1.13 at 4 samples); with many it is that
+    approximation."""
+    from flexsim.experiments.mismatch_report import _noise_band
+
+    assert _noise_band(3) == 1.0
+    assert 0.9 < _noise_band(4) < 1.0
+    assert _noise_band(20) == pytest.approx(0.444, abs=1e-3)  # t(18) = 2.101
+    assert _noise_band(1000) == pytest.approx(1.96 / 999**0.5, rel=2e-3)
