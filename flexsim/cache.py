@@ -95,11 +95,8 @@ def cache_dir(sub: str = "") -> Path:
     root can be written by another user, or cannot be written at all."""
     root = cache_root()
     path = root / sub if sub else root
-    # checked before anything is created in it, and again after
-    for _ in range(2):
-        why = unsafe_reason(sub)
-        if why is not None:
-            return _private(sub, f"unsafe cache: {why}, so its files could be code anyone wrote")
+    why = unsafe_reason(sub)  # before anything is created in it
+    if why is None:
         try:
             for p in (root, path):
                 if not p.exists():
@@ -107,6 +104,9 @@ def cache_dir(sub: str = "") -> Path:
                     os.chmod(p, 0o700)
         except OSError as e:
             return _private(sub, f"the cache folder {path} cannot be created ({e.strerror or e})")
+        why = unsafe_reason(sub)  # and after
+    if why is not None:
+        return _private(sub, f"unsafe cache: {why}, so its files could be code anyone wrote")
     if not os.access(path, os.W_OK | os.X_OK):
         return _private(sub, f"the cache folder {path} cannot be written")
     return path
