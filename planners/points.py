@@ -105,7 +105,7 @@ def point_functions(name: str, u: ca.SX, theta: ca.SX, rows: ca.SX) -> list[ca.F
     # entries to evaluate and a sparser KKT system
     J = ca.cse(ca.jacobian(rows, u))
     J_theta = ca.jacobian(rows, theta)
-    H = ca.hessian(ca.dot(lam, rows), u)[0]
+    H, grad = ca.hessian(ca.dot(lam, rows), u)
     out = ca.SX.sym("out", rows.shape[0])
     return [
         ca.Function(f"{name}_g", [u, theta], [rows]),
@@ -122,7 +122,9 @@ def point_functions(name: str, u: ca.SX, theta: ca.SX, rows: ca.SX) -> list[ca.F
             ["i0", "i1", "out_o0"],
             ["jac_o0_i0", "jac_o0_i1"],
         ),
-        ca.Function(f"{name}_hess", [u, theta, lam], [ca.cse(H)]),
+        # with the Lagrangian's gradient J^T lam, a by-product of the Hessian's reverse sweep
+        # (FATROP takes both at once; from the Jacobian it cost a second Jacobian evaluation)
+        ca.Function(f"{name}_hess", [u, theta, lam], ca.cse([H, grad])),
     ]
 
 

@@ -24,6 +24,7 @@ from flexsim.shaping import Shaper
 __all__ = [
     "MAX_N",
     "POLY_SCALE",
+    "SOLVERS",
     "InfeasibleProblemError",
     "PlannerOptions",
     "PlanningError",
@@ -87,6 +88,9 @@ _MESSAGES = {
     SolveStatus.OTHER: "IPOPT stopped for another reason",
 }
 
+
+#: the NLP solvers a plan may use (:attr:`PlannerOptions.solver`)
+SOLVERS = ("ipopt", "fatrop")
 
 #: the largest grid a plan may ask for (N = 2000 already needs minutes and about a GB)
 MAX_N = 5000
@@ -158,6 +162,10 @@ class PlannerOptions:
             (:mod:`flexsim.shaping`): every bound holds on the shaped trajectory; see
             :func:`solve_shaped`. None: no shaping.
         ipopt: further IPOPT options (override the defaults).
+        solver: "ipopt" (IPOPT with MUMPS, the reference) or "fatrop" (FATROP on the NLP laid
+            out stage by stage, :mod:`flexsim.planners.stagewise`; a shaped plan, or a FATROP
+            solve that fails, is solved with IPOPT, and the plan's meta says so).
+        fatrop: further FATROP options (override the defaults).
         origin: how these options were made (e.g. the mode-aware rule and its arguments),
             recorded in the plan's meta (``origin``) so the plan can be made again for another
             model (the adaptive run re-plans a mode-aware plan from it).
@@ -173,6 +181,8 @@ class PlannerOptions:
     limits: Mapping[str, Any] = field(default_factory=dict)
     shaper: Shaper | None = None
     ipopt: Mapping[str, Any] = field(default_factory=dict)
+    solver: str = "ipopt"
+    fatrop: Mapping[str, Any] = field(default_factory=dict)
     origin: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -186,6 +196,8 @@ class PlannerOptions:
             raise ValueError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
         if self.regularization < 0:
             raise ValueError(f"regularization must be >= 0, got {self.regularization}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         if self.screen_margin is not None and not self.screen_margin > 0:
             raise ValueError(f"screen_margin must be > 0 or None, got {self.screen_margin!r}")
 

@@ -59,6 +59,8 @@ class PlanResult:
             "path_deviation_m": self.path_deviation_m,
             "limits": self.trajectory.meta.get("limits"),
             "shaper": self.trajectory.meta.get("shaper"),
+            "solver": self.trajectory.meta.get("solver", "ipopt"),
+            "solver_fallback": self.trajectory.meta.get("solver_fallback"),
         }  # fmt: skip
 
 
@@ -98,6 +100,7 @@ def make_result(
         "N": info.N, "t_e": spline.T, "ipopt_status": info.ipopt_status,
         "iterations": info.iterations, "build_s": info.build_s, "solve_s": info.solve_s,
         "eval_s": info.eval_s, "screen": info.screen,
+        "solver": info.solver, "solver_fallback": info.solver_fallback,
         "regularization": options.regularization,
         "limits": {n: np.asarray(limits[n]).tolist() for n in names},
         "shaper": info.shaper,

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from flexsim.chain import ChainSpline
 from flexsim.planners.bounds import bound_names, plan_limits
-from flexsim.planners.nlp import nlp_solver
+from flexsim.planners.nlp import fatrop_solver, nlp_solver
 from flexsim.planners.points import PointType, point_type_for
 from flexsim.planners.problem import (
     PlannerOptions,
@@ -34,6 +34,7 @@ from flexsim.planners.problem import (
 )
 from flexsim.planners.results import PlanResult
 from flexsim.planners.solveinfo import SolveInfo
+from flexsim.planners.stagewise import StageLayout, stage_layout
 from flexsim.planners.transcription import Grid, describe_row, row_bounds, row_values
 from flexsim.reduced import ReducedModel
 
@@ -90,7 +91,11 @@ def _initial_point(
             _, S0, V0, X0 = grid.split(sol["x"])
             # T (the chain's own duration, before any shaping) is scaled by this solve's guess
             T_prev = float(sol.get("T", warm_start.t_e))
-            return grid.join(T_prev / T_guess, S0, V0, X0), sol["lam_g"], sol["lam_x"]
+            w0 = grid.join(T_prev / T_guess, S0, V0, X0)
+            if sol.get("solver", "ipopt") != "ipopt":
+                # FATROP's multipliers follow its own sign convention: the primal point only
+                return w0, None, None
+            return w0, sol["lam_g"], sol["lam_x"]
     tau_nodes = np.linspace(0.0, 1.0, N + 1)
     tau_mid = (np.arange(N) + 0.5) / N
     if initial is not None:
@@ -136,16 +141,24 @@ def interruptible() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+#: how far beyond [sigma_start, sigma_end] (fraction of it) a FATROP solve's interior nodes may
+#: go. Without bounds PCTOM at mu_init 0.1 met NaN rows and FATROP did not return (a margin of
+#: 0.1 the same); with 0.01 it stopped at its iteration limit and IPOPT solved the plan; the
+#: bounds at the domain itself (0) cost 25 -> 34 iterations at the default mu_init, 0.01 none
+#: (paper's line, N = 200, 2026-12-18)
+FATROP_PATH_MARGIN = 0.01
+
 #: NLP solvers kept per robot (shared by its payloads): the most recent ones
 SOLVER_CACHE = 8
 
 
 def _cached_solver(model: ReducedModel, full: PointType, grid: Grid, P: Any, D: ca.DM,
-                   b: ca.DM, keep: IntArray, options: PlannerOptions,
-                   warm: bool) -> ca.Function:  # fmt: skip
-    """:func:`nlp_solver`, built once per NLP and kept with the model's shared functions: the
-    payload is the NLP's parameter, so a replan for another payload (same grid, same rows)
-    reuses the solver instead of building it again (0.1-0.2 s at N = 200)."""
+                   b: ca.DM, keep: IntArray, options: PlannerOptions, warm: bool,
+                   stages: StageLayout | None = None) -> ca.Function:  # fmt: skip
+    """:func:`nlp_solver` (with ``stages``: :func:`fatrop_solver` of that layout), built once
+    per NLP and kept with the model's shared functions: the payload is the NLP's parameter, so
+    a replan for another payload (same grid, same rows) reuses the solver instead of building
+    it again (0.1-0.2 s at N = 200)."""
     h = hashlib.sha256()
     for a in (P.data, P.indices, P.indptr, np.asarray(D.nonzeros()), np.asarray(b).ravel(),
               keep, full.scale, full.lb, full.ub):  # fmt: skip
@@ -153,13 +166,17 @@ def _cached_solver(model: ReducedModel, full: PointType, grid: Grid, P: Any, D: 
     # the library's key: two problems of one kind (two paths compiled into their rows) have
     # the same NLP structure but other rows
     h.update(f"{full.key}|{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
-             f"{options.regularization}|{sorted(options.ipopt.items())}".encode())  # fmt: skip
+             f"{options.regularization}|{sorted(options.ipopt.items())}|"
+             f"{stages is not None}|{sorted(options.fatrop.items())}".encode())  # fmt: skip
     cache: OrderedDict[str, ca.Function] = model._shared.setdefault("nlp_solvers", OrderedDict())
     key = h.hexdigest()
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
-    solver = nlp_solver(full, grid, P, D, b, keep, options, warm=warm)
+    if stages is None:
+        solver = nlp_solver(full, grid, P, D, b, keep, options, warm=warm)
+    else:
+        solver = fatrop_solver(full, stages, options)
     cache[key] = solver
     while len(cache) > SOLVER_CACHE:
         cache.popitem(last=False)
@@ -223,28 +240,71 @@ def solve(
     build_s = solve_s = 0.0
     iters = 0
     rounds = []
+    # a shaped grid has no stage-wise layout (flexsim.planners.stagewise): IPOPT
+    solver_used = "fatrop" if options.solver == "fatrop" and not grid.shaped else "ipopt"
+    fallback: str | None = None
+    if options.solver == "fatrop" and grid.shaped:
+        fallback = "a shaped plan has no stage-wise layout (flexsim.planners.stagewise)"
     while True:
         say(f"{problem.kind}: building the NLP (N = {N}, {grid.nw} variables, {keep.size} of "
             f"{bounded.size} constraints)")  # fmt: skip
-        solver = _cached_solver(model, full, grid, P, D, b, keep, options, lam0 is not None)
-        t1 = time.perf_counter()
-        build_s += t1 - t0
-        say(f"{problem.kind}: solving with IPOPT")
-        duals: dict[str, FloatArray] = {}
-        if lam0 is not None and lamx0 is not None:
-            duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
-        with interruptible():
-            sol = solver(x0=x0, p=theta, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
-                         ubg=rows.ub[keep], **duals)  # fmt: skip
+        sol: dict[str, Any]
+        if solver_used == "fatrop":
+            lay = stage_layout(grid, P, problem.x_start, problem.x_end, rows, keep)
+            solver = _cached_solver(model, full, grid, P, D, b, keep, options, False, lay)
+            lbz, ubz = -np.inf * np.ones(lay.index.nz), np.inf * np.ones(lay.index.nz)
+            # every stage's copy of the duration bounded (not only T_0): FATROP's iterates
+            # meet T_(k+1) = T_k only at convergence, and a copy at or below zero divides by
+            # zero in the point rows (NaN rows, and FATROP did not return)
+            lbz[lay.index.iT(np.arange(grid.N + 1))] = lbx[0]
+            if problem.d == 1:
+                # the path parameter near its domain at the interior nodes: beyond it the path
+                # may leave the workspace (NaN rows), and FATROP does not step back from an
+                # evaluation error as IPOPT does (see FATROP_PATH_MARGIN)
+                ends = np.sort([problem.x_start[0, 0], problem.x_end[0, 0]]) / problem.scale[0, 0]
+                inner = lay.index.iS(np.arange(1, grid.N), 0, 0)
+                span = FATROP_PATH_MARGIN * (ends[1] - ends[0])
+                lbz[inner], ubz[inner] = ends[0] - span, ends[1] + span
+            t1 = time.perf_counter()
+            build_s += t1 - t0
+            say(f"{problem.kind}: solving with FATROP")
+            with interruptible():
+                sol = solver(x0=lay.to_z(x0), p=theta, lbx=lbz, ubx=ubz, lbg=lay.lb, ubg=lay.ub)
+            stats = solver.stats()
+            status = "Solve_Succeeded" if stats["success"] else f"FATROP: {stats['return_status']}"
+            # in the IPOPT layout, where every result is read
+            sol = {"x": lay.to_w(np.asarray(sol["x"]).ravel()),
+                   "g": lay.to_rows(np.asarray(sol["g"]).ravel())[keep],
+                   "lam_g": lay.to_rows(np.asarray(sol["lam_g"]).ravel())[keep],
+                   "lam_x": np.zeros(grid.nw)}  # fmt: skip
+        else:
+            solver = _cached_solver(model, full, grid, P, D, b, keep, options, lam0 is not None)
+            t1 = time.perf_counter()
+            build_s += t1 - t0
+            say(f"{problem.kind}: solving with IPOPT")
+            duals: dict[str, FloatArray] = {}
+            if lam0 is not None and lamx0 is not None:
+                duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
+            with interruptible():
+                sol = solver(x0=x0, p=theta, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
+                             ubg=rows.ub[keep], **duals)  # fmt: skip
+            stats = solver.stats()
+            status = str(stats["return_status"])
         t0 = time.perf_counter()
         last_s = t0 - t1
         solve_s += last_s
-        stats = solver.stats()
-        status = str(stats["return_status"])
         iters += int(stats["iter_count"])
         xs = np.asarray(sol["x"]).ravel()
         rounds.append({"rows": int(keep.size), "iterations": int(stats["iter_count"]),
-                       "status": status})  # fmt: skip
+                       "status": status, "solver": solver_used})  # fmt: skip
+        if status != "Solve_Succeeded" and solver_used == "fatrop":
+            # IPOPT, the reference, from the same start
+            log.warning("%s: FATROP did not converge (%s after %d iterations): solving with IPOPT",
+                        problem.kind, status, int(stats["iter_count"]))  # fmt: skip
+            fallback = (f"FATROP did not converge ({status} after {int(stats['iter_count'])} "
+                        "iterations)")  # fmt: skip
+            solver_used = "ipopt"
+            continue
         if status != "Solve_Succeeded" and keep.size < bounded.size:
             keep = bounded  # a screened round that fails: the warm start with every row
             continue
@@ -295,6 +355,7 @@ def solve(
         status=SolveStatus.from_ipopt(status), ipopt_status=status, iterations=iters,
         build_s=build_s, solve_s=solve_s, eval_s=evals, screen=rounds, unshaped=unshaped,
         solution={"x": xs, "lam_g": lam, "lam_x": lamx, "bounded": bounded, "T": t_e,
-                  "theta": model.payload}, N=N,
+                  "theta": model.payload, "solver": solver_used}, N=N, solver=solver_used,
+        solver_fallback=fallback,
     )  # fmt: skip
     return float(spline.T), spline, info

@@ -30,6 +30,9 @@ class SolveInfo:
             :func:`flexsim.planners.stages.solve_shaped`).
         stages: mesh refinement: per stage N, t_e, iterations.
         shaper: a shaped plan's shaper record (realised and requested shaper, rounds).
+        solver: the NLP solver of the last round ("ipopt" or "fatrop").
+        solver_fallback: why FATROP's solve was not used (its status), None if it was or was
+            not asked for.
     """
 
     status: SolveStatus
@@ -44,3 +47,5 @@ class SolveInfo:
     N: int
     stages: list[dict[str, Any]] = field(default_factory=list)
     shaper: dict[str, Any] | None = None
+    solver: str = "ipopt"
+    solver_fallback: str | None = None

@@ -16,7 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexsim.cli.parser import CONTROLLERS, EXIT_CODES, EXPERIMENTS, SHAPERS, build_parser
+from flexsim.cli.parser import (
+    CONTROLLERS,
+    EXIT_CODES,
+    EXPERIMENTS,
+    SHAPERS,
+    SOLVERS,
+    build_parser,
+)
 from flexsim.params import models_dir
 
 
@@ -29,9 +36,10 @@ def _cli(*args: str, env: dict[str, str] | None = None,
 def test_parser_choices_are_the_librarys() -> None:
     from flexsim.controllers.laws import CONTROLLERS as LAWS
     from flexsim.experiments.registry import EXPERIMENTS as REGISTERED
+    from flexsim.planners.problem import SOLVERS as NLP_SOLVERS
     from flexsim.shaping import SHAPERS as SHAPES
 
-    assert (CONTROLLERS, SHAPERS, EXPERIMENTS) == (LAWS, SHAPES, REGISTERED)
+    assert (CONTROLLERS, SHAPERS, EXPERIMENTS, SOLVERS) == (LAWS, SHAPES, REGISTERED, NLP_SOLVERS)
 
 
 def test_help_imports_nothing_heavy() -> None:

@@ -145,7 +145,7 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.planners.problem import PlannerOptions
 
     check_output_file(args.out, ".npz", "--out")
-    opts = PlannerOptions(N=args.grid)  # checks N before any work
+    opts = PlannerOptions(N=args.grid, solver=args.solver)  # checks N before any work
     params = plan_params(args)
     model = build_reduced_model(params)
     if args.shaper_band is not None and not (args.mode_aware or args.shaper == "si"):
@@ -172,9 +172,11 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     print(
         f"{args.planner.upper()} {'with' if res.options.elastic_limits else 'without'} the elastic "
         f"bounds, N = {summary['N']}: t_e = {res.t_e:.4f} s ({res.status.value}, "
-        f"{res.iterations} IPOPT iterations, {res.build_s:.2f} s build + {res.solve_s:.2f} s "
-        f"solve)"
+        f"{res.iterations} iterations of {summary['solver'].upper()}, {res.build_s:.2f} s build "
+        f"+ {res.solve_s:.2f} s solve)"
     )
+    if summary["solver_fallback"]:
+        print(f"solved with IPOPT, not FATROP: {summary['solver_fallback']}")
     print(f"worst dense-sample excess over a bound: {worst[1]:+.3f} % ({worst[0]})")
     if res.options.shaper is not None:
         print(f"shaper: {summary['shaper']}")

@@ -10,12 +10,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["CONTROLLERS", "EXIT_CODES", "EXPERIMENTS", "SHAPERS", "build_parser"]
+__all__ = ["CONTROLLERS", "EXIT_CODES", "EXPERIMENTS", "SHAPERS", "SOLVERS", "build_parser"]
 
 #: :data:`flexsim.controllers.laws.CONTROLLERS`
 CONTROLLERS = ("pd", "ac")
 #: :data:`flexsim.shaping.SHAPERS`
 SHAPERS = ("none", "zv", "zvd", "ei", "zvdd", "ei2", "ei3", "si")
+#: :data:`flexsim.planners.problem.SOLVERS`
+SOLVERS = ("ipopt", "fatrop")
 #: :data:`flexsim.experiments.registry.EXPERIMENTS`
 EXPERIMENTS = (
     "fig05",
@@ -290,6 +292,14 @@ def build_parser() -> argparse.ArgumentParser:
             help="without the |Q_A|, |dQ_A| bounds (the additional ones)",
         )
         tp.add_argument("--grid", type=int, default=200, help="control intervals N (default 200)")
+        tp.add_argument(
+            "--solver",
+            choices=SOLVERS,
+            default="ipopt",
+            help="NLP solver: ipopt (with MUMPS, the reference) or fatrop (structure-"
+            "exploiting; shaped plans and failed solves fall back to IPOPT, the plan says so; "
+            "default ipopt)",
+        )
         tp.add_argument(
             "--out",
             type=Path,
