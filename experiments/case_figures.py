@@ -126,7 +126,9 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
     kind's other case)."""
     run = ctx.case_run(case)
     fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
-    for col, (sensor, label) in enumerate((("a1", "{}_{{{}}}"), ("a2", "{}_{{{},2}}"))):
+    # the paper's notation: 2a1 at the third joint (frame 2), 3a2 at the TCP (frame 3)
+    for col, (sensor, label) in enumerate((("a1", "{{}}_2{}_{{1,{}}}"),
+                                           ("a2", "{{}}_3{}_{{2,{}}}"))):  # fmt: skip
         lims = _limits(ctx, case, lambda r, s=sensor: np.vstack([r[s], r[f"{s}_des"]]))
         for i, ax in enumerate(axes[:, col]):
             ax.plot(run.t, run[f"{sensor}_des"][:, i], "k", lw=1, label="desired")
@@ -142,7 +144,7 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
         axes[-1, col].set_xlabel("t [s]")
     m = case_metrics(run, ctx.params)
     fig.suptitle(
-        f"Fig. {figure}: accelerations, {case_title(case)} (t_e = {run.duration:.3f} s); "
+        f"Fig. {figure}: accelerations, {case_title(case)} ($t_e$ = {run.duration:.3f} s); "
         f"TCP RMS error {m['rms_tcp_acc_error']:.2f}, residual vibration "
         f"{m['residual_vibration']:.2f} m/s$^2$",
         fontsize=10,
@@ -173,25 +175,33 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
     for col, (sym, unit, des, est, true, bound, signal) in enumerate(series):
         lims = _limits(ctx, case, signal)
         for i, ax in enumerate(axes[:, col]):
-            ax.plot(run.t, true[:, i], color="tab:orange", lw=0.9, label="true (gear spring)")
-            ax.plot(run.t, est[:, i], color="tab:blue", lw=0.9, label="estimated (IMU, eq. 20)")
             ax.plot(run.t, des[:, i], "k", lw=1, label="desired (eq. 18)")
+            ax.plot(run.t, est[:, i], color="tab:blue", lw=0.9, label="estimated (IMU, eq. 20)")
+            # on top: the quantity the bound is about
+            ax.plot(run.t, true[:, i], color="tab:orange", lw=0.9, label="true (gear spring)",
+                    zorder=3)  # fmt: skip
             for s in (-1, 1):
                 ax.axhline(s * bound[i], color="r", ls="--", lw=0.8,
                            label=f"$\\pm$bound ({lim.Q_A[0]:g} N m, {lim.dQ_A[0]:g} N m/s)"
                            if s > 0 and i == 0 and col == 0 else None)  # fmt: skip
             _motion(ax, run, i == 0 and col == 0)
             lo, hi = lims[i]
-            ax.set_ylim(min(lo, -1.05 * bound[i]), max(hi, 1.05 * bound[i]))
+            ax.set_ylim(min(lo, -1.15 * bound[i]), max(hi, 1.15 * bound[i]))
             ax.set_ylabel(f"${sym.format(i + 1)}$ [{unit}]")
             ax.grid(alpha=0.3)
         axes[-1, col].set_xlabel("t [s]")
-    fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)}", fontsize=10)
+    after = ~run.phase("settle")
+    peak_Q = float(np.max(np.max(np.abs(run["Q_A_true"][after]), axis=0) / lim.Q_A))
+    peak_dQ = float(np.max(np.max(np.abs(dtrue[after]), axis=0) / lim.dQ_A))
+    fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)} ($t_e$ = "
+                 f"{run.duration:.3f} s); true peak / bound: $Q_A$ {peak_Q:.2f}, "
+                 f"$\\dot{{Q}}_A$ {peak_dQ:.2f}", fontsize=10)  # fmt: skip
     _legend(fig, axes)
     fig.tight_layout(rect=(0, 0.02, 1, 0.93))
-    after = ~run.phase("settle")
     extra = {
         "bounds": {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist()},
+        "peak_Q_A_ratio": peak_Q,
+        "peak_dQ_A_ratio": peak_dQ,
         "max_abs_Q_A_des": np.max(np.abs(run["Q_A_des"][after]), axis=0).tolist(),
         "max_abs_dQ_A_des": np.max(np.abs(run["dQ_A_des"][after]), axis=0).tolist(),
         "rms_Q_A_estimate_error": _rms(run["Q_A_est"] - run["Q_A_true"], after),
@@ -221,7 +231,7 @@ def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, 
     fig, axes = plt.subplots(4, 1, figsize=(8, 9.5), sharex=True)
     for i, ax in enumerate(axes[:3]):
         ax.plot(run.t, gauge[:, i] * MPA, color="tab:orange", lw=0.9,
-                label="beam moment (strain gauge)")  # fmt: skip
+                label="from the simulated beam moment, eq. (34)")  # fmt: skip
         ax.plot(run.t, est[:, i] * MPA, color="tab:blue", lw=1, label="from IMUs, eqs. (20), (34)")
         ax.set_ylabel(f"$\\sigma_{{b,{i + 1}}}$ [N/mm$^2$]")
         ax.set_title(where[i], fontsize=8, loc="left")
@@ -230,7 +240,7 @@ def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, 
     for b in range(corner.shape[1]):
         axes[3].plot(run.t, corner[:, b] * MPA, lw=1, color=("tab:green", "tab:purple")[b % 2],
                      label=f"corner, beam {b + 1} first hinge")  # fmt: skip
-    axes[3].set_ylabel("corner [N/mm$^2$]")
+    axes[3].set_ylabel("$\\sigma_{corner}$ [N/mm$^2$]")
     axes[3].set_title("tube corner, both bending directions: (|M_in| + |M_out|) / W", fontsize=8,
                       loc="left")  # fmt: skip
     axes[3].set_ylim(min(0.0, clim[0] * MPA), max(clim[1] * MPA, 1.05 * smax * MPA))
@@ -242,10 +252,14 @@ def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, 
         _motion(ax, run, j == 0)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}", fontsize=10)
+    after = ~run.phase("settle")
+    peak_34 = float(np.max(np.abs(gauge[after])) / smax)
+    peak_corner = float(np.max(corner[after]) / smax) if corner.shape[1] else float("nan")
+    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}; peak / "
+                 f"$\\sigma_{{max}}$: eq. (34) {peak_34:.2f}, corner {peak_corner:.2f}",
+                 fontsize=10)  # fmt: skip
     _legend(fig, axes, ncol=3)
     fig.tight_layout(rect=(0, 0.02, 1, 0.92))
-    after = ~run.phase("settle")
     extra = {
         "sigma_max_N_mm2": smax * MPA,
         "max_abs_sigma_b_N_mm2": (np.max(np.abs(gauge[after]), axis=0) * MPA).tolist(),

@@ -172,11 +172,14 @@ class Context:
         """:func:`write_summary` with this run's id."""
         return write_summary(folder, {**summary, "run_id": self.run_id})
 
-    def quick_mark(self, fig: Any) -> None:
-        """Mark a figure from a quick run (coarse plans, short holds) in red, bottom left."""
+    def quick_mark(self, fig: Any, *, planned: bool = True) -> None:
+        """Mark a figure from a quick run (coarse plans, short holds) in red, bottom left;
+        ``planned=False``: a figure of no time-optimal plan (figs. 5, 6: the polynomial), whose
+        mark names only the short hold."""
         if self.quick:
-            fig.text(0.005, 0.005, f"quick run: plans on N = {QUICK_GRID} (the paper's "
-                     f"figures: N = {GRID}), short hold", color="tab:red", fontsize=8,
+            grid = (f"plans on N = {QUICK_GRID} (the paper's figures: N = {GRID}), "
+                    if planned else "")  # fmt: skip
+            fig.text(0.005, 0.005, f"quick run: {grid}short hold", color="tab:red", fontsize=8,
                      ha="left", va="bottom")  # fmt: skip
 
 

@@ -39,7 +39,7 @@ def run(ctx: Context) -> dict[str, Any]:
     fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=2, fontsize=8,
                bbox_to_anchor=(0.5, 0.95), frameon=False)  # fmt: skip
     fig.tight_layout(rect=(0, 0.02, 1, 0.92))
-    ctx.quick_mark(fig)
+    ctx.quick_mark(fig, planned=False)
     layout = figure_layout(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     rrd = write_rrd(

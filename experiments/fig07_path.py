@@ -40,6 +40,10 @@ def run(ctx: Context) -> dict[str, Any]:
         ax.plot(*chain.T, f"{style}-o", lw=3, ms=4, label=f"robot at {label}")
         ax.scatter(*elbow[k], color="k", marker="s", s=25)
         ax.scatter(*tcp[k], color="k", marker="^", s=30)
+        # below the start and beside the end, away from the arm and the path
+        ax.text(*(tcp[k] + np.array([0.0, 0.0, -0.2] if k == 0 else [0.0, 0.0, 0.1])),
+                f"{label} ($\\sigma$ = {abs(k)})", fontsize=8,
+                ha="center" if k == 0 else "right")  # fmt: skip
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -52,8 +56,11 @@ def run(ctx: Context) -> dict[str, Any]:
     ax.set_xticks(np.arange(0.0, lim + 1e-9, 0.4))
     ax.set_yticks(np.arange(-0.8, 0.81, 0.4))
     ax.set_zticks(np.arange(-1.0, 1.01, 0.5))
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)")
+    # the legend beside the title, outside the 3D box (inside it covered the box's far edges)
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", ncol=4, fontsize=8,
+               bbox_to_anchor=(0.5, 0.93), frameon=False)  # fmt: skip
+    fig.suptitle("Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)",
+                 fontsize=10)  # fmt: skip
     layout = figure_layout(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     robot = ctx.robot

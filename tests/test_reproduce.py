@@ -174,7 +174,13 @@ PAIRS = (
 LEGENDS = {
     "acc": ("desired", "measured", "motion"),
     "torque": ("true (gear spring)", "estimated", "desired", "$\\pm$bound", "motion"),
-    "stress": ("beam moment", "from IMUs", "$\\pm\\sigma_{max}$ = 122.7", "motion", "corner"),
+    "stress": (
+        "from the simulated beam moment",
+        "from IMUs",
+        "$\\pm\\sigma_{max}$ = 122.7",
+        "motion",
+        "corner",
+    ),
 }
 
 
@@ -204,6 +210,22 @@ def test_figure_pairs_share_y_limits_and_name_every_curve(
     # fig. 5 / 6: one figure legend each (above the panels), with the series of the figure
     assert set(_layout(ctx, "fig06_control")[0]["legend"]) >= {"desired", "PD"}
     assert "sim (reduced model)" in _layout(ctx, "fig05_model_verification")[0]["legend"]
+
+
+def test_figure_labels_and_peaks(quick: tuple[Context, dict[str, Any]]) -> None:
+    """The accelerations name their sensor (2a1, 3a2), the torque summaries' peak ratios are the
+    runs' peaks over the bounds, the corner panel names its stress."""
+    ctx, summary = quick
+    labels = [p["ylabel"] for p in _layout(ctx, "fig08_ptptom_acc_elastic")]
+    assert {lab[:10] for lab in labels} == {"${}_2a_{1,", "${}_3a_{2,"}
+    s = json.loads((ctx.out / "fig12_ptptom_torque_elastic" / "summary.json").read_text())
+    run = summary["cases"]["ptptom_elastic"]
+    assert s["peak_Q_A_ratio"] == pytest.approx(
+        max(q / b for q, b in zip(run["max_abs_Q_A"], s["bounds"]["Q_A"], strict=True))
+    )
+    assert s["peak_dQ_A_ratio"] > 0
+    corner = _layout(ctx, "fig16_bending_stress_none")[3]
+    assert corner["ylabel"].startswith("$\\sigma_{corner}$")
 
 
 def test_one_recording_per_case_run(quick: tuple[Context, dict[str, Any]]) -> None:
