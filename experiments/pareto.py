@@ -55,7 +55,7 @@ from flexsim.planners.toppra_baseline import plan_toppra, plan_toppra_joint, top
 from flexsim.progress import steps
 from flexsim.trajectory import Trajectory
 
-__all__ = ["DDQ_BOUNDS", "ELASTIC_SCALES", "FAMILIES", "LEVELS", "pareto"]
+__all__ = ["DDQ_BOUNDS", "ELASTIC_SCALES", "FAMILIES", "LEVELS", "pareto", "pareto_front"]
 
 FAMILIES = ("elastic", "elastic_ddQ", "shaped", "elastic_shaped", "polynomial", "jerk_limited",
             "toppra")  # fmt: skip
@@ -315,38 +315,62 @@ def answers(points: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def pareto_front(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The points no other point beats in both motion time and residual vibration, by t_e."""
+    front: list[dict[str, Any]] = []
+    for p in sorted(points, key=lambda p: (p["t_e"], p["residual_vibration"])):
+        if not front or p["residual_vibration"] < front[-1]["residual_vibration"]:
+            front.append(p)
+    return front
+
+
 def _figure(points: list[dict[str, Any]], quick: bool, grid: int) -> Any:
     markers = dict(zip(FAMILIES, ("o", "P", "s", "D", "^", "v", "x"), strict=True))
     colors = dict(zip(FAMILIES, (f"C{i}" for i in range(len(FAMILIES))), strict=True))
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     for ax, (problem, kind) in zip(axes, PROBLEMS.items(), strict=True):
+        first = ax is axes[0]
         for fam in FAMILIES:
             pts = [p for p in points if p["problem"] == problem and p["family"] == fam]
-            ax.scatter([p["t_e"] for p in pts], [p["residual_vibration"] for p in pts],
-                       marker=markers[fam], color=colors[fam], s=36,
-                       label=fam.replace("_", " ") if ax is axes[0] else None)  # fmt: skip
+            for keeps in (True, False):
+                sel = [p for p in pts if (p["bound_excess_pct"] <= BOUND_KEPT_PCT) == keeps]
+                # filled: within the paper's bounds; hollow (faint for "x"): beyond them
+                style = ({"color": colors[fam]} if keeps or markers[fam] == "x" else
+                         {"facecolors": "none", "edgecolors": colors[fam]})  # fmt: skip
+                ax.scatter([p["t_e"] for p in sel], [p["residual_vibration"] for p in sel],
+                           marker=markers[fam], s=36, alpha=1.0 if keeps else 0.6, **style,
+                           label=fam.replace("_", " ") if first and keeps else None)  # fmt: skip
+        front = pareto_front([p for p in points if p["problem"] == problem
+                              and p["bound_excess_pct"] <= BOUND_KEPT_PCT])  # fmt: skip
+        ax.step([p["t_e"] for p in front], [p["residual_vibration"] for p in front], "k-",
+                where="post", lw=0.8, alpha=0.7,
+                label="Pareto front within the bounds" if first else None)  # fmt: skip
         for p in points:
             if p["problem"] != problem:
                 continue
+            # the notes point at their markers from beside them, not over them
             if p["mode_aware"]:
                 ax.annotate("mode-aware", (p["t_e"], p["residual_vibration"]), fontsize=8,
-                            xytext=(6, -10), textcoords="offset points")  # fmt: skip
+                            xytext=(14, -16), textcoords="offset points",
+                            arrowprops={"arrowstyle": "-", "lw": 0.5})  # fmt: skip
             if p["family"] == "elastic" and p["label"].endswith("x1"):
                 ax.annotate("paper's bounds", (p["t_e"], p["residual_vibration"]), fontsize=8,
-                            xytext=(6, 4), textcoords="offset points")  # fmt: skip
-        ax.axhline(0.3, color="0.5", ls=":", lw=0.8)
+                            xytext=(14, 10), textcoords="offset points",
+                            arrowprops={"arrowstyle": "-", "lw": 0.5})  # fmt: skip
+        ax.axhline(0.3, color="0.5", ls=":", lw=0.8,
+                   label="0.3 m/s$^2$ (vibration-free)" if first else None)  # fmt: skip
         ax.set_yscale("log")
-        ax.set_xlabel("motion time t_e [s]")
+        ax.set_xlabel("motion time $t_e$ [s]")
         where = "along the path" if problem == "path" else "point to point"
         ax.set_title(f"{kind.upper()} ({where})")
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("residual vibration [m/s$^2$]")
-    fig.legend(loc="lower center", ncol=len(FAMILIES), fontsize=8, frameon=False)
+    fig.legend(loc="lower center", ncol=5, fontsize=8, frameon=False)
     note = f"quick run, N = {grid}" if quick else f"N = {grid}"
     fig.suptitle(f"Fig. 18: motion time against residual vibration (peak |a2 - a2,des| in the "
-                 f"0.5 s after the motion), AC on the MJCF robot ({note}); dotted: 0.3 m/s$^2$",
-                 fontsize=9)  # fmt: skip
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+                 f"0.5 s after the motion), AC on the MJCF robot ({note})\nfilled: within the "
+                 "paper's bounds, hollow: beyond them", fontsize=9)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig
 
 
