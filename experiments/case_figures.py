@@ -75,7 +75,7 @@ def _legend(fig: Any, axes: Any, ncol: int = 5) -> None:
                 handles.append(h)
                 labels.append(lab)
     fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=8,
-               bbox_to_anchor=(0.5, 0.955), frameon=False)  # fmt: skip
+               bbox_to_anchor=(0.5, 0.925), frameon=False)  # fmt: skip
 
 
 def _finish(
@@ -144,13 +144,13 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
         axes[-1, col].set_xlabel("t [s]")
     m = case_metrics(run, ctx.params)
     fig.suptitle(
-        f"Fig. {figure}: accelerations, {case_title(case)} ($t_e$ = {run.duration:.3f} s); "
+        f"Fig. {figure}: accelerations, {case_title(case)} ($t_e$ = {run.duration:.3f} s)\n"
         f"TCP RMS error {m['rms_tcp_acc_error']:.2f}, residual vibration "
         f"{m['residual_vibration']:.2f} m/s$^2$",
         fontsize=10,
     )
     _legend(fig, axes)
-    fig.tight_layout(rect=(0, 0.02, 1, 0.93))
+    fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     motion = run.phase("motion")
     extra = {
         "rms_a1_error_per_axis": _rms(run["a1"] - run["a1_des"], motion),
@@ -194,10 +194,10 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
     peak_Q = float(np.max(np.max(np.abs(run["Q_A_true"][after]), axis=0) / lim.Q_A))
     peak_dQ = float(np.max(np.max(np.abs(dtrue[after]), axis=0) / lim.dQ_A))
     fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)} ($t_e$ = "
-                 f"{run.duration:.3f} s); true peak / bound: $Q_A$ {peak_Q:.2f}, "
+                 f"{run.duration:.3f} s)\ntrue peak / bound: $Q_A$ {peak_Q:.2f}, "
                  f"$\\dot{{Q}}_A$ {peak_dQ:.2f}", fontsize=10)  # fmt: skip
     _legend(fig, axes)
-    fig.tight_layout(rect=(0, 0.02, 1, 0.93))
+    fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     extra = {
         "bounds": {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist()},
         "peak_Q_A_ratio": peak_Q,
@@ -255,11 +255,11 @@ def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, 
     after = ~run.phase("settle")
     peak_34 = float(np.max(np.abs(gauge[after])) / smax)
     peak_corner = float(np.max(corner[after]) / smax) if corner.shape[1] else float("nan")
-    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}; peak / "
+    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}\npeak / "
                  f"$\\sigma_{{max}}$: eq. (34) {peak_34:.2f}, corner {peak_corner:.2f}",
                  fontsize=10)  # fmt: skip
     _legend(fig, axes, ncol=3)
-    fig.tight_layout(rect=(0, 0.02, 1, 0.92))
+    fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     extra = {
         "sigma_max_N_mm2": smax * MPA,
         "max_abs_sigma_b_N_mm2": (np.max(np.abs(gauge[after]), axis=0) * MPA).tolist(),
