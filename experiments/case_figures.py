@@ -11,7 +11,8 @@ case's closed-loop run (AC on the MJCF robot, :meth:`Context.case_run`):
   beams' own first-hinge moments (the strain-gauge comparison the paper wished for).
 
 Each writes ``<name>.png`` and ``.pdf`` and ``summary.json`` in its folder, links the case's
-recording (``runs/<case>.rrd``, :meth:`Context.case_recording`), and returns the summary (the
+recording (``runs/<kind>[_mode_aware].rrd``: the case with the ones it is compared with,
+:meth:`Context.case_recording`), and returns the summary (the
 case's metrics of :mod:`flexsim.metrics` plus the figure's own). The figures of a kind (with,
 without the elastic bounds, mode-aware) share their y limits, so their heights compare.
 """
@@ -88,7 +89,7 @@ def _finish(
     ctx.quick_mark(fig)
     layout = figure_layout(fig)
     png = save_figure(fig, folder / f"{name}.png", pdf=True)
-    rrd = ctx.case_recording(case)
+    rrd = ctx.case_recording(case, _partners(ctx, case))
     planner = {k: traj.meta.get(k) for k in ("kind", "N", "iterations", "violations_pct")}
     summary = {
         "experiment": name,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import json
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -157,14 +157,18 @@ class Context:
         d.mkdir(parents=True, exist_ok=True)
         return d
 
-    def case_recording(self, case: str) -> Path:
-        """The rerun recording of the case's run, ``<out>/runs/<case>.rrd``: written once per
-        context, every figure of the case links to it (with the bounds and the stresses)."""
-        path = self.folder("runs") / f"{case}.rrd"
+    def case_recording(self, case: str, cases: Sequence[str]) -> Path:
+        """The rerun recording of ``cases`` (``case`` and the cases its figures are compared
+        with: the kind's plans with and without the elastic bounds, and the mode-aware one),
+        ``<out>/runs/<kind>[_mode_aware].rrd``, every run labelled by its case with its own
+        desired signals: written once per context, every figure of those cases links to it."""
+        kind = case.split("_")[0]
+        stem = f"{kind}_mode_aware" if "mode_aware" in case else kind
+        path = self.folder("runs") / f"{stem}.rrd"
         if path not in self._recordings:
-            write_rrd(path, {"ac": (self.case_run(case), self.robot)},
+            write_rrd(path, {c: (self.case_run(c), self.robot) for c in cases},
                       kinematics=self.model.kinematics, params=self.params, stress=True,
-                      name=case)  # fmt: skip
+                      name=stem, own_desired=True)  # fmt: skip
             self._recordings.add(path)
         return path
 

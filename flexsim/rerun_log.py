@@ -436,8 +436,10 @@ def _quantity(
     colour: tuple[int, int, int],
     desired: FloatArray | None,
     bound: FloatArray | None,
+    des: str = "des",
 ) -> None:
-    """One quantity of one run: each named series, the desired one and the bounds, per axis."""
+    """One quantity of one run: each named series, the desired one (entity ``des``) and the
+    bounds, per axis."""
     _, unit, axes, scale = QUANTITIES[q]
     for i, ax in enumerate(axes):
         base = f"plots/{q}/{ax}"
@@ -457,10 +459,10 @@ def _quantity(
         if desired is not None:
             _series(
                 rec,
-                f"{base}/des",
+                f"{base}/{des}",
                 t,
                 desired[:, i] * scale,
-                name=f"desired [{unit}]",
+                name=f"{'desired' if des == 'des' else des.replace('_', ' ')} [{unit}]",
                 colour=_COLOURS["des"],
                 width=1.0,
             )
@@ -490,18 +492,22 @@ def log_run(
     display_hz: float = 50.0,
     desired: bool = True,
     index: int = 0,
+    own_desired: bool = False,
 ) -> None:
     """Log one run under ``label``: the MJCF robot if ``robot`` is given and the run has
     ``qpos``, else the skeleton (``kinematics`` needed), the IMUs, the TCP trail and every time
-    series; ``desired`` adds the desired signals and the path, ``bounds`` the bound lines,
-    ``stress`` (with ``params``) the bending stresses of figs. 16/17."""
+    series; ``desired`` adds the desired signals and the path (``own_desired``: as the run's
+    own, ``<label>_des`` and ``world/<label>/path``, for runs of different plans in one
+    recording), ``bounds`` the bound lines, ``stress`` (with ``params``) the bending stresses of
+    figs. 16/17."""
     t = run.t
     step = max(1, round(1.0 / (display_hz * (t[1] - t[0]))))
     frames = np.arange(0, len(t), step)
     colour = _colour(label, run, index)
+    des = f"{label}_des" if own_desired else "des"
     if desired:
         rec.log(
-            "world/path",
+            f"world/{label}/path" if own_desired else "world/path",
             rr.LineStrips3D([run["tcp_des"]], radii=0.004, colors=[[40, 180, 40]]),
             static=True,
         )
@@ -527,6 +533,7 @@ def log_run(
             colour,
             run[f"{sensor}_des"] if desired else None,
             None,
+            des,
         )
     _quantity(
         rec,
@@ -537,6 +544,7 @@ def log_run(
         colour,
         run["Q_A_des"] if desired else None,
         b.of("Q_A") if b else None,
+        des,
     )
     _quantity(
         rec,
@@ -547,6 +555,7 @@ def log_run(
         colour,
         run["dQ_A_des"] if desired else None,
         b.of("dQ_A") if b else None,
+        des,
     )
     _quantity(
         rec, "u_motor", label, t, {"": run["u_motor"]}, colour, None, b.of("u_motor") if b else None
@@ -579,22 +588,24 @@ def log_run(
 
 
 def blueprint(*, stress: bool = False) -> rrb.Blueprint:
-    """3D view on the left, the accelerometer, joint-torque, command (and stress) plots right."""
+    """3D view on the left; right, one tab per quantity (accelerations, joint torques, commands
+    and stresses) with its axes stacked as in the paper's figures."""
 
-    def tabs(q: str) -> rrb.Tabs:
+    def stacked(q: str) -> rrb.Vertical:
         title, unit, axes, _ = QUANTITIES[q]
-        return rrb.Tabs(
+        return rrb.Vertical(
             *[
                 rrb.TimeSeriesView(origin=f"plots/{q}/{a}", name=f"{title}, {a} [{unit}]")
                 for a in axes
-            ]
+            ],
+            name=title,
         )
 
     names = ["a2", "a1", "Q_A", "dQ_A", "u_motor"] + (["sigma_b", "sigma_corner"] if stress else [])
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="robot"),
-            rrb.Vertical(*[tabs(q) for q in names]),
+            rrb.Tabs(*[stacked(q) for q in names]),
             column_shares=[2, 3],
         ),
         collapse_panels=True,
@@ -611,11 +622,13 @@ def record_runs(
     name: str = "flexsim",
     spawn: bool = False,
     connect: str | None = None,
+    own_desired: bool = False,
 ) -> Path | None:
     """One recording of every run of ``runs`` (label -> (run, MJCF robot or None)) to ``path``
     and/or a viewer (``spawn``, ``connect``); returns the file written, if any.
 
-    The first run also logs the desired signals and, with ``params``, the bounds;
+    The first run also logs the desired signals and, with ``params``, the bounds (runs of one
+    plan); ``own_desired=True``: every run logs its own (runs of different plans);
     ``stress=True`` adds the bending stresses (figs. 16/17)."""
     bounds = Bounds.from_params(params) if params is not None else None
     robot0 = next((r for _, r in runs.values() if r is not None), None)
@@ -625,7 +638,8 @@ def record_runs(
         for j, (label, (run, robot)) in enumerate(runs.items()):
             log_run(
                 rec, label, run, robot=robot, kinematics=kinematics, bounds=bounds,
-                stress=stress, params=params, desired=j == 0, index=j,
+                stress=stress, params=params, desired=own_desired or j == 0, index=j,
+                own_desired=own_desired,
             )  # fmt: skip
     return Path(path) if path is not None else None
 
@@ -638,7 +652,9 @@ def write_rrd(
     params: RobotParams | None = None,
     stress: bool = False,
     name: str = "flexsim",
+    own_desired: bool = False,
 ) -> Path:
     """:func:`record_runs` to the file ``path`` (written atomically); returns it."""
-    record_runs(runs, path=path, kinematics=kinematics, params=params, stress=stress, name=name)
+    record_runs(runs, path=path, kinematics=kinematics, params=params, stress=stress, name=name,
+                own_desired=own_desired)  # fmt: skip
     return Path(path)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -228,17 +230,25 @@ def test_figure_labels_and_peaks(quick: tuple[Context, dict[str, Any]]) -> None:
     assert corner["ylabel"].startswith("$\\sigma_{corner}$")
 
 
-def test_one_recording_per_case_run(quick: tuple[Context, dict[str, Any]]) -> None:
+def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) -> None:
+    """The with / without pair of a kind in one recording (each run labelled by its case, with
+    its own desired signals), the mode-aware case with its pair in another; every figure of
+    those cases links to it."""
     ctx, _ = quick
     shared = {
-        "pctom_elastic": ("fig10_pctom_acc_elastic", "fig14_pctom_torque_elastic",
-                          "fig17_bending_stress_elastic"),
-        "ptptom_none": ("fig09_ptptom_acc_none", "fig13_ptptom_torque_none"),
+        "pctom": ("fig10_pctom_acc_elastic", "fig11_pctom_acc_none", "fig14_pctom_torque_elastic",
+                  "fig17_bending_stress_elastic", "fig16_bending_stress_none"),
+        "ptptom_mode_aware": ("fig08ma_ptptom_acc_mode_aware", "fig12ma_ptptom_torque_mode_aware"),
     }  # fmt: skip
-    for case, mods in shared.items():
+    for stem, mods in shared.items():
         links = {json.loads((ctx.out / m / "summary.json").read_text())["files"]["rrd"]
                  for m in mods}  # fmt: skip
-        assert links == {f"../runs/{case}.rrd"}
-        assert (ctx.out / "runs" / f"{case}.rrd").stat().st_size > 100_000
+        assert links == {f"../runs/{stem}.rrd"}
         for m in mods:
             assert not list((ctx.out / m).glob("*.rrd"))
+    listing = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "print", str(ctx.out / "runs" / "pctom.rrd")],
+        capture_output=True, text=True, timeout=300, check=True,
+    ).stdout  # fmt: skip
+    for series in ("pctom_elastic_true", "pctom_none_true", "pctom_elastic_des", "pctom_none_des"):
+        assert f"/plots/Q_A/axis1/{series} " in listing, series
