@@ -24,7 +24,7 @@ def test_plan_poly(tmp_path: Path) -> None:
     res = _cli("plan", "poly", "--duration", "1.05", "--out", str(out), "--json")
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert summary["peak_tcp_acceleration_m_s2"] == pytest.approx(18.0, abs=0.05)
+    assert summary["peak_tcp_acceleration"] == pytest.approx(18.0, abs=0.05)
     traj = Trajectory.load(out)
     np.testing.assert_allclose(np.diff(traj.t), 400e-6, atol=1e-12)
     assert len(traj.t) == 2626
@@ -138,10 +138,13 @@ def test_simulate(tmp_path: Path) -> None:
     summary = json.loads(res.stdout)
     # the reduced plant's elbow sensor lacks the beam model's elbow offset that AC's torque
     # reference predicts (flexsim.sim.ReducedPlant): measured 0.085 m/s^2 RMS here
-    assert summary["rms_tcp_acc_error_m_s2"] < 0.15
+    assert summary["rms_tcp_acc_error"] < 0.15
+    assert summary["units"]["rms_tcp_acc_error"] == "m/s^2"
     # a 0.2 s hold is shorter than the residual window: no residual, but the stop error
-    assert summary["residual_low_m_s2"] is None and summary["residual_axis_share"] is None
-    assert summary["stop_error_m_s2"] >= 0
+    assert summary["residual_low"] is None and summary["residual_axis_share"] is None
+    assert summary["stop_error"] >= 0
+    # no key carries its unit: one convention, plain names and a units map, in every command
+    assert not [k for k in summary if k.endswith(("_m_s2", "_Nm", "_s"))]
     assert out.exists() and (tmp_path / "run.rrd").stat().st_size > 1000
 
 

@@ -70,17 +70,20 @@ def poly(args: argparse.Namespace, report: Reporter) -> int:
     peak = PathPolynomial(path, args.duration, args.degree).peak_path_acceleration()
     summary = {
         "kind": "polynomial",
-        "duration_s": traj.duration,
+        "duration": traj.duration,
         "samples": len(traj.t),
-        "peak_tcp_acceleration_m_s2": peak,
-        "max_abs_Q_M_motor_Nm": (abs(traj.Q_M) / params.drives.gear_ratio).max(axis=0),
-        "max_abs_Q_A_Nm": abs(traj.Q_A).max(axis=0),
-        "max_abs_dQ_A_Nm_s": abs(traj.dQ_A).max(axis=0),
+        "peak_tcp_acceleration": peak,
+        "max_abs_Q_M_motor": (abs(traj.Q_M) / params.drives.gear_ratio).max(axis=0),
+        "max_abs_Q_A": abs(traj.Q_A).max(axis=0),
+        "max_abs_dQ_A": abs(traj.dQ_A).max(axis=0),
         **_where(params),
         "out": str(out),
     }
     if args.json:
-        print_json(summary, units={"path.start": "m", "path.end": "m", "payload": "kg"})
+        print_json(summary, units={"duration": "s", "peak_tcp_acceleration": "m/s^2",
+                                   "max_abs_Q_M_motor": "N m (motor side)", "max_abs_Q_A": "N m",
+                                   "max_abs_dQ_A": "N m/s", "path.start": "m", "path.end": "m",
+                                   "payload": "kg"})  # fmt: skip
         return 0
     print(
         f"polynomial of degree {args.degree}, {traj.duration:.4f} s, {len(traj.t)} samples; "

@@ -12,8 +12,12 @@ from flexsim.reduced import build_reduced_model
 
 __all__ = ["modes", "simulate"]
 
-SIMULATE_UNITS = {"realtime_factor": "1 (simulated / wall time)", "payload": "kg",
-                  "adaptation": "kg, m, s (per key's suffix)",
+# the plain names of flexsim.metrics with a units map, the convention of every command's JSON
+SIMULATE_UNITS = {"rms_tcp_acc_error": "m/s^2", "residual_vibration": "m/s^2",
+                  "residual_low": "m/s^2", "residual_high": "m/s^2", "stop_error": "m/s^2",
+                  "max_abs_u_motor": "N m (motor side)", "max_abs_Q_A": "N m",
+                  "realtime_factor": "1 (simulated / wall time)", "payload": "kg",
+                  "adaptation": "kg, m, s (per key's suffix: the adaptation's own record)",
                   "residual_axis_share": "1 (x, y, z of the TCP sensor)"}  # fmt: skip
 
 
@@ -21,6 +25,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.controllers.laws import make_controller
     from flexsim.metrics import (
         RESIDUAL_WINDOW,
+        max_abs,
         residual_axis_share,
         residual_bands,
         residual_vibration,
@@ -97,15 +102,16 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         "controller": args.controller,
         "plant": args.plant,
         "payload": params.payload_mass if args.payload is None else args.payload,
-        # the definitions of flexsim.metrics, as in every summary
-        "rms_tcp_acc_error_m_s2": rms_tcp_acc_error(run),
-        "residual_vibration_m_s2": residual_vibration(run) if held else None,
-        "residual_low_m_s2": low,
-        "residual_high_m_s2": high,
+        # the definitions of flexsim.metrics, as in every summary (the maxima after the
+        # settle phase, as case_metrics takes them)
+        "rms_tcp_acc_error": rms_tcp_acc_error(run),
+        "residual_vibration": residual_vibration(run) if held else None,
+        "residual_low": low,
+        "residual_high": high,
         "residual_axis_share": residual_axis_share(run) if held else None,
-        "stop_error_m_s2": stop_error(run),
-        "max_abs_u_motor_Nm": abs(run["u_motor"]).max(axis=0),
-        "max_abs_Q_A_Nm": abs(run["Q_A_true"]).max(axis=0),
+        "stop_error": stop_error(run),
+        "max_abs_u_motor": max_abs(run["u_motor"], run),
+        "max_abs_Q_A": max_abs(run["Q_A_true"], run),
         "realtime_factor": run.meta["realtime_factor"],
         "adaptation": run.meta.get("adaptation"),
         "out": str(out),
@@ -114,9 +120,9 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     if args.json:
         print_json(summary, units=SIMULATE_UNITS)
         return 0
-    resid = summary["residual_vibration_m_s2"]
+    resid = summary["residual_vibration"]
     print(f"{args.controller.upper()} on the {args.plant} plant: RMS TCP-acceleration error "
-          f"{summary['rms_tcp_acc_error_m_s2']:.4f} m/s^2, residual vibration "
+          f"{summary['rms_tcp_acc_error']:.4f} m/s^2, residual vibration "
           + (f"{resid:.4f} m/s^2" if resid is not None
              else f"- (hold shorter than {RESIDUAL_WINDOW} s)")
           + f"; {summary['realtime_factor']:.1f}x real time")  # fmt: skip
