@@ -25,6 +25,8 @@ def test_plan_poly(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     assert summary["peak_tcp_acceleration"] == pytest.approx(18.0, abs=0.05)
+    assert summary["units"]["peak_tcp_acceleration"] == "m/s^2"
+    assert not [k for k in summary if k.endswith(("_m_s2", "_Nm", "_Nm_s", "_s"))]
     traj = Trajectory.load(out)
     np.testing.assert_allclose(np.diff(traj.t), 400e-6, atol=1e-12)
     assert len(traj.t) == 2626

@@ -252,3 +252,7 @@ def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) 
     ).stdout  # fmt: skip
     for series in ("pctom_elastic_true", "pctom_none_true", "pctom_elastic_des", "pctom_none_des"):
         assert f"/plots/Q_A/axis1/{series} " in listing, series
+    # rerun's own check of every recording of the run
+    for rrd in sorted((ctx.out / "runs").glob("*.rrd")):
+        subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)],
+                       capture_output=True, text=True, timeout=300, check=True)  # fmt: skip
