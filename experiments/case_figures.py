@@ -26,7 +26,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.experiments.common import Context, figure_layout, save_figure
+from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
 from flexsim.metrics import case_metrics, dQ_A_true, sigma_b_combined, sigma_b_est
 from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import Case
@@ -88,6 +88,7 @@ def _finish(
     traj = ctx.trajectory(case)
     ctx.quick_mark(fig)
     layout = figure_layout(fig)
+    canvas = figure_canvas(fig)
     png = save_figure(fig, folder / f"{name}.png", pdf=True)
     rrd = ctx.case_recording(case, _partners(ctx, case))
     planner = {k: traj.meta.get(k) for k in ("kind", "N", "iterations", "violations_pct")}
@@ -110,6 +111,7 @@ def _finish(
             "max_sigma_b_ratio": "1",
         },
         "layout": layout,
+        "canvas": canvas,
         "y_limits_shared_with": _partners(ctx, case),
         "files": {"png": Path(png).name, "pdf": f"{name}.pdf",
                   "rrd": os.path.relpath(rrd, folder)},

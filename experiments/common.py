@@ -237,6 +237,30 @@ def figure_layout(fig: Any) -> list[dict[str, Any]]:
     return out
 
 
+def figure_canvas(fig: Any) -> dict[str, Any]:
+    """The figure's own title and everything drawn (partly) outside its canvas, for its summary
+    and the tests: each panel with its labels and tick labels as drawn (matplotlib's tight box,
+    ticks beyond the limits left out), the figure's texts and legends; a title or label cut at
+    an edge shows up here with its extent in pixels."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    items: list[tuple[str, Any]] = [
+        (f"panel {i} ({ax.get_title() or ax.get_title(loc='left') or ax.get_ylabel()})",
+         ax.get_tightbbox(renderer))
+        for i, ax in enumerate(fig.axes)
+    ]  # fmt: skip
+    items += [(t.get_text(), t.get_window_extent(renderer)) for t in fig.texts
+              if t.get_visible() and t.get_text().strip()]  # fmt: skip
+    items += [("legend", leg.get_window_extent(renderer)) for leg in fig.legends]
+    off = [
+        {"what": what, "extent_px": [round(float(v), 1) for v in (bb.x0, bb.y0, bb.x1, bb.y1)]}
+        for what, bb in items
+        if bb is not None and (bb.x0 < -1 or bb.y0 < -1 or bb.x1 > W + 1 or bb.y1 > H + 1)
+    ]
+    return {"suptitle": fig.get_suptitle(), "size_px": [float(W), float(H)], "off_canvas": off}
+
+
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:
     """``summary.json`` with what made it (:func:`flexsim.provenance.provenance`)."""
     data = {**summary, "provenance": provenance()}

@@ -12,7 +12,7 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 
-from flexsim.experiments.common import Context, figure_layout, nrms, save_figure
+from flexsim.experiments.common import Context, figure_canvas, figure_layout, nrms, save_figure
 from flexsim.rerun_log import write_rrd
 
 NAME = "fig05_model_verification"
@@ -41,6 +41,7 @@ def run(ctx: Context) -> dict[str, Any]:
     fig.tight_layout(rect=(0, 0.02, 1, 0.92))
     ctx.quick_mark(fig, planned=False)
     layout = figure_layout(fig)
+    canvas = figure_canvas(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     rrd = write_rrd(
         folder / f"{NAME}.rrd",
@@ -60,6 +61,7 @@ def run(ctx: Context) -> dict[str, Any]:
         },
         "realtime_factor_mjcf": meas.meta["realtime_factor"],
         "layout": layout,
+        "canvas": canvas,
         "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
     }
     ctx.write_summary(folder, summary)

@@ -16,7 +16,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.experiments.common import Context, figure_layout, save_figure
+from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
 from flexsim.metrics import residual_vibration, rms_tcp_acc_error, tcp_acc_error
 from flexsim.rerun_log import write_rrd
 
@@ -57,6 +57,7 @@ def run(ctx: Context) -> dict[str, Any]:
     fig.tight_layout(rect=(0, 0.02, 1, 0.91))
     ctx.quick_mark(fig, planned=False)
     layout = figure_layout(fig)
+    canvas = figure_canvas(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     rrd = write_rrd(
         folder / f"{NAME}.rrd",
@@ -87,6 +88,7 @@ def run(ctx: Context) -> dict[str, Any]:
         "gains": ref.meta["controller"]["gains"],
         "realtime_factor": {k: r.meta["realtime_factor"] for k, r in runs.items()},
         "layout": layout,
+        "canvas": canvas,
         "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
     }
     ctx.write_summary(folder, summary)

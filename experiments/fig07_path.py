@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 
-from flexsim.experiments.common import Context, figure_layout, save_figure
+from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
 from flexsim.rerun_log import write_scene_rrd
 
 NAME = "fig07_path"
@@ -62,6 +62,7 @@ def run(ctx: Context) -> dict[str, Any]:
     fig.suptitle("Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)",
                  fontsize=10)  # fmt: skip
     layout = figure_layout(fig)
+    canvas = figure_canvas(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)
     robot = ctx.robot
     data = mujoco.MjData(robot.model)
@@ -81,6 +82,7 @@ def run(ctx: Context) -> dict[str, Any]:
         "shoulder_distance_m": {"min": float(dist.min()), "max": float(dist.max())},
         "reach_m": {"min": r_min, "max": r_max},
         "layout": layout,
+        "canvas": canvas,
         "files": {"png": Path(png).name, "pdf": f"{NAME}.pdf", "rrd": Path(rrd).name},
     }
     ctx.write_summary(folder, summary)

@@ -46,3 +46,23 @@ def test_unknown_experiment(ctx: Context) -> None:
 
 def test_results_folder_written_atomically(ctx: Context, tmp_path: Path) -> None:
     assert not list(ctx.out.rglob(".*.tmp"))
+
+
+def test_figure_canvas_names_a_title_cut_at_the_edges() -> None:
+    import matplotlib.pyplot as plt
+
+    from flexsim.experiments.common import figure_canvas
+
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.plot([0, 1], [0, 1])
+    ax.set_ylabel("y")
+    fig.suptitle("Fig. 99: " + "a title far too long for a figure this narrow " * 3)
+    canvas = figure_canvas(fig)
+    assert canvas["suptitle"].startswith("Fig. 99")
+    assert [o["what"][:7] for o in canvas["off_canvas"] if o["what"].startswith("Fig")] == [
+        "Fig. 99"
+    ]
+    fig.suptitle("Fig. 99: short")
+    fig.tight_layout()
+    assert figure_canvas(fig)["off_canvas"] == []
+    plt.close(fig)

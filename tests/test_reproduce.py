@@ -256,3 +256,16 @@ def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) 
     for rrd in sorted((ctx.out / "runs").glob("*.rrd")):
         subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)],
                        capture_output=True, text=True, timeout=300, check=True)  # fmt: skip
+
+
+def test_every_figure_has_a_title_labels_and_legend_and_no_text_off_its_canvas(
+    quick: tuple[Context, dict[str, Any]],
+) -> None:
+    ctx, _ = quick
+    for mod in (*MODULES, *MODE_AWARE_MODULES):
+        s = json.loads((ctx.out / mod / "summary.json").read_text())
+        canvas, layout = s["canvas"], s["layout"]
+        assert canvas["suptitle"].startswith("Fig. "), mod
+        assert canvas["off_canvas"] == [], (mod, canvas["off_canvas"])
+        for panel in layout:
+            assert panel["ylabel"].strip() and panel["legend"], (mod, panel)
