@@ -72,8 +72,8 @@ def _nlp_functions(
     full: PointType, lay: NlpLayout, N: int, regularization: float
 ) -> dict[str, Any]:
     """The NLP's expressions on one layout: x, p, f, g, the Jacobian of g, the upper triangle
-    of the Lagrangian's Hessian (multipliers lam_f, lam_g) and the objective's gradient, the
-    derivatives assembled from the compiled point blocks (module doc)."""
+    of the Lagrangian's Hessian (multipliers lam_f, lam_g), the objective's gradient and the
+    Lagrangian's, the derivatives assembled from the compiled point blocks (module doc)."""
     nw = lay.P.shape[1]
     n_rows = int(lay.b.size)
     nu = full.g.size1_in(0)
