@@ -105,7 +105,9 @@ def _duration_estimate(
     to that T, once more if T moved by more than the tolerance."""
     assert options.shaper is not None
     Nc = max(16, options.N // 4)
-    coarse = dataclasses.replace(options, N=Nc, shaper=None)
+    # with IPOPT, as the shaped problem it estimates for (flexsim.planners.stagewise): with
+    # FATROP the mode-aware PTPTOM plan took 326 iterations in all against 76 (2026-12-18)
+    coarse = dataclasses.replace(options, N=Nc, shaper=None, solver="ipopt")
     _, _, info = solve(problem, model, coarse, T_guess=T_guess, progress=progress)
     iters = info.iterations
     T = max(info.unshaped.T - options.shaper.duration, 0.5 * info.unshaped.T)

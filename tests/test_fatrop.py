@@ -117,6 +117,9 @@ def test_a_shaped_plan_is_solved_with_ipopt_and_says_why(model):
                     PlannerOptions(N=60, solver="fatrop", shaper=shaper))  # fmt: skip
     assert res.trajectory.meta["solver"] == "ipopt"
     assert "stage-wise" in res.trajectory.meta["solver_fallback"]
+    # the whole plan is IPOPT's, its unshaped duration estimate too
+    ref = plan_case(model, Case("ptptom", True), PlannerOptions(N=60, shaper=shaper))
+    assert (res.t_e, res.iterations) == (ref.t_e, ref.iterations)
 
 
 def test_an_unknown_solver_is_refused_naming_the_valid_ones():
