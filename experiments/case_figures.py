@@ -196,13 +196,23 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
     after = ~run.phase("settle")
     peak_Q = float(np.max(np.max(np.abs(run["Q_A_true"][after]), axis=0) / lim.Q_A))
     peak_dQ = float(np.max(np.max(np.abs(dtrue[after]), axis=0) / lim.dQ_A))
+    # a plan with a d2Q_A bound (the mode-aware ones): the planned peak over it in the title,
+    # as no panel shows d2Q_A
+    ddQ_bound = (ctx.trajectory(case).meta.get("limits") or {}).get("ddQ_A")
+    ddQ_note, peak_ddQ = "", None
+    if ddQ_bound is not None:
+        planned = ctx.model.flat_outputs(ctx.trajectory(case).z)["ddQ_A"]
+        peak_ddQ = float(np.max(np.max(np.abs(planned), axis=0) / np.asarray(ddQ_bound)))
+        ddQ_note = (f"; planned $\\ddot{{Q}}_A$ peak / bound {peak_ddQ:.2f} (bound "
+                    f"{min(ddQ_bound):.3g} N m/s$^2$)")  # fmt: skip
     fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)} ($t_e$ = "
                  f"{run.duration:.3f} s)\ntrue peak / bound: $Q_A$ {peak_Q:.2f}, "
-                 f"$\\dot{{Q}}_A$ {peak_dQ:.2f}", fontsize=10)  # fmt: skip
+                 f"$\\dot{{Q}}_A$ {peak_dQ:.2f}{ddQ_note}", fontsize=10)  # fmt: skip
     _legend(fig, axes)
     fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     extra = {
-        "bounds": {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist()},
+        "bounds": {"Q_A": lim.Q_A.tolist(), "dQ_A": lim.dQ_A.tolist(), "ddQ_A": ddQ_bound},
+        "peak_ddQ_A_planned_ratio": peak_ddQ,
         "peak_Q_A_ratio": peak_Q,
         "peak_dQ_A_ratio": peak_dQ,
         "max_abs_Q_A_des": np.max(np.abs(run["Q_A_des"][after]), axis=0).tolist(),

@@ -226,6 +226,10 @@ def test_figure_labels_and_peaks(quick: tuple[Context, dict[str, Any]]) -> None:
         max(q / b for q, b in zip(run["max_abs_Q_A"], s["bounds"]["Q_A"], strict=True))
     )
     assert s["peak_dQ_A_ratio"] > 0
+    assert s["peak_ddQ_A_planned_ratio"] is None  # no d2Q_A bound in the paper's plans
+    ma = json.loads((ctx.out / "fig12ma_ptptom_torque_mode_aware" / "summary.json").read_text())
+    # the mode-aware plan keeps its d2Q_A bound, as its dense-sample check allows (< 1 %)
+    assert 0.5 < ma["peak_ddQ_A_planned_ratio"] < 1.01
     corner = _layout(ctx, "fig16_bending_stress_none")[3]
     assert corner["ylabel"].startswith("$\\sigma_{corner}$")
 
