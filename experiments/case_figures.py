@@ -3,7 +3,8 @@ case's closed-loop run (AC on the MJCF robot, :meth:`Context.case_run`):
 
 * :func:`acceleration_figure` (figs. 8-11): accelerations at the third joint 2a1 and at the TCP
   3a2 (sensor frames), measured against desired, per axis;
-* :func:`torque_figure` (figs. 12-15): Q_A and dQ_A per axis: desired (eq. 18 along the plan),
+* :func:`torque_figure` (figs. 12-15): Q_A and dQ_A per axis (and the planned d2Q_A of a plan
+  bounding it): desired (eq. 18 along the plan),
   estimated from the IMUs (eq. 20, dQ_A through the derivative filter) and the true gear spring
   torque of the real robot (and its rate), with the bounds drawn;
 * :func:`stress_figure` (figs. 16/17): bending stresses sigma_b,1..3 of eq. (34) against
@@ -164,11 +165,15 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
 
 def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict[str, Any]:
     """Figs. 12-15: Q_A and dQ_A per axis, desired / estimated / true, with the bounds (y
-    limits shared with the kind's other case)."""
+    limits shared with the kind's other case); a plan with a d2Q_A bound (the mode-aware ones)
+    has a third column, its planned d2Q_A/dt2 against that bound."""
     run = ctx.case_run(case)
     lim = ctx.params.limits
     dtrue = dQ_A_true(run)
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
+    traj = ctx.trajectory(case)
+    ddQ_bound = (traj.meta.get("limits") or {}).get("ddQ_A")
+    cols = 2 if ddQ_bound is None else 3
+    fig, axes = plt.subplots(3, cols, figsize=(11 if cols == 2 else 15, 7.5), sharex=True)
     series = (
         ("Q_{{A{}}}", "N m", run["Q_A_des"], run["Q_A_est"], run["Q_A_true"], lim.Q_A,
          lambda r: np.vstack([r["Q_A_true"], r["Q_A_est"], r["Q_A_des"]])),
@@ -196,16 +201,29 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
     after = ~run.phase("settle")
     peak_Q = float(np.max(np.max(np.abs(run["Q_A_true"][after]), axis=0) / lim.Q_A))
     peak_dQ = float(np.max(np.max(np.abs(dtrue[after]), axis=0) / lim.dQ_A))
-    # a plan with a d2Q_A bound (the mode-aware ones): the planned peak over it in the title,
-    # as no panel shows d2Q_A
-    ddQ_bound = (ctx.trajectory(case).meta.get("limits") or {}).get("ddQ_A")
     ddQ_note, peak_ddQ = "", None
     if ddQ_bound is not None:
-        planned = ctx.model.flat_outputs(ctx.trajectory(case).z)["ddQ_A"]
-        peak_ddQ = float(np.max(np.max(np.abs(planned), axis=0) / np.asarray(ddQ_bound)))
-        ddQ_note = (f"; planned $\\ddot{{Q}}_A$ peak / bound {peak_ddQ:.2f} (bound "
-                    f"{min(ddQ_bound):.3g} N m/s$^2$)")  # fmt: skip
-    fig.suptitle(f"Fig. {figure}: $Q_A$ and $\\dot{{Q}}_A$, {case_title(case)} ($t_e$ = "
+        # the plan's own d2Q_A (eq. 16's derivative) on the run's cycles: what the bound is on;
+        # the true one, a second difference of the gear torque, is the gear's 100 Hz ringing
+        z = traj.flat_output_at(np.clip(run.t, 0.0, traj.duration), kinematics=ctx.model.kinematics)
+        planned = ctx.model.flat_outputs(z)["ddQ_A"]
+        planned[~run.phase("motion")] = 0.0
+        b = np.asarray(ddQ_bound, dtype=float)
+        peak_ddQ = float(np.max(np.max(np.abs(planned), axis=0) / b))
+        for i, ax in enumerate(axes[:, 2]):
+            ax.plot(run.t, planned[:, i], "k", lw=1, label="planned (derivative of eq. 16)")
+            for s in (-1, 1):
+                ax.axhline(s * b[i], color="tab:purple", ls="--", lw=0.8,
+                           label=f"$\\pm\\ddot{{Q}}_A$ bound ({b[0]:.3g} N m/s$^2$)"
+                           if s > 0 and i == 0 else None)  # fmt: skip
+            _motion(ax, run, False)
+            ax.set_ylim(-1.15 * b[i], 1.15 * b[i])
+            ax.set_ylabel(f"$\\ddot{{Q}}_{{A{i + 1}}}$ [N m/s$^2$]")
+            ax.grid(alpha=0.3)
+        axes[-1, 2].set_xlabel("t [s]")
+        ddQ_note = f"; planned $\\ddot{{Q}}_A$ peak / bound {peak_ddQ:.2f}"
+    shown = "$Q_A$ and $\\dot{Q}_A$" if cols == 2 else "$Q_A$, $\\dot{Q}_A$ and $\\ddot{Q}_A$"
+    fig.suptitle(f"Fig. {figure}: {shown}, {case_title(case)} ($t_e$ = "
                  f"{run.duration:.3f} s)\ntrue peak / bound: $Q_A$ {peak_Q:.2f}, "
                  f"$\\dot{{Q}}_A$ {peak_dQ:.2f}{ddQ_note}", fontsize=10)  # fmt: skip
     _legend(fig, axes)

@@ -22,7 +22,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +74,7 @@ METRICS = (
     "max_abs_dQ_A",
     "max_sigma_b_ratio",
     "max_sigma_b_ratio_est",
+    "max_sigma_b_combined_ratio",
     "max_tcp_error",
 )
 
@@ -104,11 +105,17 @@ class StudyConfig:
     adaptive: bool = False
     #: the adapted plans' elastic margin per kg of payload change (``AdaptOptions``)
     adapt_margin_per_kg: float = AdaptOptions.elastic_margin_per_kg
+    #: the mode-aware plans' corner bound holds for a wall this fraction thinner
+    #: (``PlannerOptions.wall_tolerance``)
+    wall_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         if self.adaptive and self.settle < ADAPTIVE_SETTLE:
             raise ValueError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
                              f"re-plan, re-arm, blend in), got {self.settle} s")  # fmt: skip
+        if not (isinstance(self.wall_tolerance, float | int) and 0 <= self.wall_tolerance < 1):
+            raise ValueError(f"wall_tolerance must be a fraction in [0, 1), got "
+                             f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
             raise ValueError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
@@ -311,7 +318,8 @@ def study_trajectories(
     for c in config.cases:
         if c in MODE_AWARE_CASES:
             kind = c.split("_")[0]
-            ma = mode_aware_options(model, kind, opts)
+            thin = replace(opts, wall_tolerance=config.wall_tolerance)
+            ma = mode_aware_options(model, kind, thin)
             out[c] = cached_case_trajectory(model, f"{kind}_elastic", ma, progress=progress,
                                             label=c)[0]  # fmt: skip
         else:

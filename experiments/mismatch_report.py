@@ -33,6 +33,7 @@ SHOWN = {
     "residual_vibration": "m/s^2",
     "rms_tcp_acc_error": "m/s^2",
     "max_sigma_b_ratio": "1",
+    "max_sigma_b_combined_ratio": "1",
     "max_abs_dQ_A": "N m/s",
     "max_abs_Q_A": "N m",
     "max_tcp_error": "m",
@@ -41,7 +42,8 @@ SHOWN = {
 TITLES = {
     "residual_vibration": "residual TCP vibration",
     "rms_tcp_acc_error": "RMS TCP-acceleration error",
-    "max_sigma_b_ratio": "max bending stress / sigma_max",
+    "max_sigma_b_ratio": "max bending stress / sigma_max, eq. (34)",
+    "max_sigma_b_combined_ratio": "max tube-corner stress / sigma_max, eq. (34')",
     "max_abs_dQ_A": "max |dQ_A/dt|",
     "max_abs_Q_A": "max |Q_A|",
     "max_tcp_error": "max TCP position error",
@@ -91,12 +93,17 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
         if e not in cols or n not in cols:
             continue
         entry: dict[str, Any] = {}
-        for m in ("residual_vibration", "max_sigma_b_ratio", "rms_tcp_acc_error"):
+        for m in ("residual_vibration", "max_sigma_b_ratio", "max_sigma_b_combined_ratio",
+                  "rms_tcp_acc_error"):  # fmt: skip
             pe, pn = stats[e][m].get("p95", math.nan), stats[n][m].get("p95", math.nan)
             entry[m] = {"p95_with": pe, "p95_without": pn, "ratio_without_over_with": pn / pe}
         entry["share_sigma_b_above_max"] = {
             "with": float(np.mean(cols[e]["max_sigma_b_ratio"] > 1.0)),
             "without": float(np.mean(cols[n]["max_sigma_b_ratio"] > 1.0)),
+        }
+        entry["share_corner_above_max"] = {
+            "with": float(np.mean(cols[e]["max_sigma_b_combined_ratio"] > 1.0)),
+            "without": float(np.mean(cols[n]["max_sigma_b_combined_ratio"] > 1.0)),
         }
         robustness[kind] = entry
     for kind in ("pctom", "ptptom"):
@@ -105,6 +112,10 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
             robustness.setdefault(kind, {})["mode_aware"] = {
                 "residual_vibration_p95": stats[ma]["residual_vibration"].get("p95", math.nan),
                 "share_sigma_b_above_max": float(np.mean(cols[ma]["max_sigma_b_ratio"] > 1.0)),
+                "corner_p95": stats[ma]["max_sigma_b_combined_ratio"].get("p95", math.nan),
+                "share_corner_above_max": float(
+                    np.mean(cols[ma]["max_sigma_b_combined_ratio"] > 1.0)
+                ),
             }
     sensitivity: dict[str, dict[str, float]] = {}
     for m in ("residual_vibration", "max_sigma_b_ratio"):
@@ -128,14 +139,14 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
 
 def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str, Any]) -> Any:
     metrics = list(SHOWN)
-    fig, axes = plt.subplots(2, 4, figsize=(15, 7.5))
+    fig, axes = plt.subplots(3, 3, figsize=(15, 11))
     flat = axes.ravel()
     for ax, m in zip(flat[: len(metrics)], metrics, strict=True):
         data = [_columns(rows, c, [m])[m] for c in config.cases]
         ax.boxplot(data, showfliers=True)
         ax.set_xticks(range(1, len(config.cases) + 1),
                       [_case_label(c) for c in config.cases], fontsize=7)  # fmt: skip
-        if m == "max_sigma_b_ratio":
+        if m in ("max_sigma_b_ratio", "max_sigma_b_combined_ratio"):
             ax.axhline(1.0, color="r", ls="--", lw=0.8, label="sigma_max")
         ax.set_title(f"{TITLES[m]} [{SHOWN[m]}]", fontsize=9)
         ax.grid(alpha=0.3)
@@ -189,26 +200,32 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
     ]
     paired = {k: r for k, r in a["robustness"].items() if "residual_vibration" in r}
     if paired:
-        lines += ["", "| planner | residual vibration [m/s^2] | sigma_b / sigma_max | RMS TCP "
-                  "acc. error [m/s^2] | share with sigma_b > sigma_max |",
-                  "| --- | --- | --- | --- | --- |"]  # fmt: skip
+        lines += ["", "| planner | residual vibration [m/s^2] | sigma_b / sigma_max (eq. 34) | "
+                  "corner stress / sigma_max (eq. 34') | RMS TCP acc. error [m/s^2] | share "
+                  "with sigma_b > sigma_max (eq. 34 / corner) |",
+                  "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     else:
         lines += ["", "(no planner with both cases, with and without the elastic bounds, in "
                   "this study)"]  # fmt: skip
     for kind, r in paired.items():
         rv, sb, rms = r["residual_vibration"], r["max_sigma_b_ratio"], r["rms_tcp_acc_error"]
-        sh = r["share_sigma_b_above_max"]
+        sh, shc = r["share_sigma_b_above_max"], r["share_corner_above_max"]
+        sc = r["max_sigma_b_combined_ratio"]
         lines.append(
             f"| {kind.upper()} | {rv['p95_with']:.3f} / {rv['p95_without']:.3f} | "
-            f"{sb['p95_with']:.3f} / {sb['p95_without']:.3f} | {rms['p95_with']:.3f} / "
-            f"{rms['p95_without']:.3f} | {100 * sh['with']:.0f} % / {100 * sh['without']:.0f} % |"
+            f"{sb['p95_with']:.3f} / {sb['p95_without']:.3f} | {sc['p95_with']:.3f} / "
+            f"{sc['p95_without']:.3f} | {rms['p95_with']:.3f} / {rms['p95_without']:.3f} | "
+            f"{100 * sh['with']:.0f} % / {100 * sh['without']:.0f} % (eq. 34), "
+            f"{100 * shc['with']:.0f} % / {100 * shc['without']:.0f} % (corner) |"
         )
     ma = {k: r["mode_aware"] for k, r in a["robustness"].items() if "mode_aware" in r}
     if ma:
         lines += ["", "Mode-aware plans: 95th percentile of the residual vibration "
                   + ", ".join(f"{k.upper()} {v['residual_vibration_p95']:.3f} m/s^2 "
                               f"({100 * v['share_sigma_b_above_max']:.0f} % with sigma_b > "
-                              "sigma_max)" for k, v in ma.items()) + "."]  # fmt: skip
+                              f"sigma_max by eq. (34), corner stress p95 {v['corner_p95']:.3f} "
+                              f"sigma_max, {100 * v['share_corner_above_max']:.0f} % over it)"
+                              for k, v in ma.items()) + "."]  # fmt: skip
     lines += ["", "## Sensitivity (mean Spearman rank correlation over the cases)", ""]
     for m, s in a["sensitivity"].items():
         ranked = ", ".join(f"{p} {v:+.2f}" for p, v in s.items())

@@ -107,17 +107,26 @@ def check_claims(
                 ),
             })  # fmt: skip
     e, n = cases["pctom_elastic"], cases["pctom_none"]
+    # eq. (34) takes one bending direction at a time; the tube's corner carries both (eq. 34'):
+    # the claim holds only where both do
+    eq34 = bool(e["max_sigma_b_ratio"] < 1.0 < n["max_sigma_b_ratio"])
+    corner = bool(e["max_sigma_b_combined_ratio"] < 1.0)
+    verdict = {(True, True): "both hold", (True, False): "eq. (34) holds, the corner does not",
+               (False, True): "the corner holds, eq. (34) does not",
+               (False, False): "neither holds"}[(eq34, corner)]  # fmt: skip
     out.append({
         "claim": "PCTOM: sigma_b below sigma_max with the elastic bounds, above without "
-                 "(figs. 16/17)",
-        "holds": bool(e["max_sigma_b_ratio"] < 1.0 < n["max_sigma_b_ratio"]),
+                 "(figs. 16/17), per bending direction (eq. 34) and at the tube corner (eq. 34')",
+        "holds": eq34 and corner,
+        "holds_eq34": eq34,
+        "holds_corner": corner,
         "evidence": (
-            f"max sigma_b / sigma_max of eq. (34), one bending direction at a time, from the "
-            f"beam moments: with {e['max_sigma_b_ratio']:.3f}, without "
+            f"{verdict}. Max sigma_b / sigma_max of eq. (34), one bending direction at a time, "
+            f"from the beam moments: with {e['max_sigma_b_ratio']:.3f}, without "
             f"{n['max_sigma_b_ratio']:.3f}; from the IMU-based Q_A (as the paper): with "
             f"{e['max_sigma_b_ratio_est']:.3f}, without {n['max_sigma_b_ratio_est']:.3f}; at "
-            f"the tube corner, both directions together ((|M_in| + |M_out|) / W): with "
-            f"{e['max_sigma_b_combined_ratio']:.3f}, without "
+            f"the tube corner, both directions together ((|M_in| + |M_out|) / W, eq. 34'): "
+            f"with {e['max_sigma_b_combined_ratio']:.3f}, without "
             f"{n['max_sigma_b_combined_ratio']:.3f}"
         ),
     })  # fmt: skip
@@ -139,7 +148,8 @@ def check_claims(
 #: without the elastic bounds, the time against the paper's elastic plan, the plan's own
 #: dense-sample excess over a bound [%], the true |dQ_A| over its bound
 MODE_AWARE_TARGETS = {"residual_vibration": 0.3, "reduction": 10.0, "time_ratio": 1.15,
-                      "plan_excess_pct": 0.5, "dQ_A_ratio": 1.2}  # fmt: skip
+                      "plan_excess_pct": 0.5, "dQ_A_ratio": 1.2,
+                      "corner_ratio": 1.0}  # fmt: skip
 
 
 def check_mode_aware(
@@ -164,6 +174,7 @@ def check_mode_aware(
             "time_ratio": time_ratio <= T["time_ratio"],
             "plan_excess_pct": excess <= T["plan_excess_pct"],
             "dQ_A_ratio": dq <= T["dQ_A_ratio"],
+            "corner_ratio": ma["max_sigma_b_combined_ratio"] <= T["corner_ratio"],
         }
         out.append({
             "claim": f"{kind.upper()} mode-aware: residual vibration <= "
@@ -171,7 +182,8 @@ def check_mode_aware(
                      f"without the elastic bounds, at <= {100 * (T['time_ratio'] - 1):.0f} % more "
                      f"time than the elastic plan, its own samples within "
                      f"{100 + T['plan_excess_pct']:g} % of every bound, the true |dQ_A| within "
-                     f"{100 * T['dQ_A_ratio']:.0f} %",
+                     f"{100 * T['dQ_A_ratio']:.0f} %, the tube-corner stress (eq. 34') within "
+                     f"{T['corner_ratio']:g} sigma_max",
             "holds": all(checks.values()),
             "checks": checks,
             "evidence": (
@@ -179,7 +191,9 @@ def check_mode_aware(
                 f" without the bounds, elastic plan {e['residual_vibration']:.3f}); t_e "
                 f"{ma['t_e']:.4f} s, {100 * (time_ratio - 1):+.1f} % against the elastic plan's "
                 f"{e['t_e']:.4f} s; worst dense-sample excess {excess:+.3f} % of a bound; true "
-                f"max |dQ_A| {100 * dq:.0f} % of its bound (axis {axis + 1})"
+                f"max |dQ_A| {100 * dq:.0f} % of its bound (axis {axis + 1}); corner stress "
+                f"{ma['max_sigma_b_combined_ratio']:.3f} sigma_max (eq. 34 per direction "
+                f"{ma['max_sigma_b_ratio']:.3f})"
             ),
         })  # fmt: skip
     return out

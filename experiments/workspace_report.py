@@ -49,6 +49,7 @@ DISTRIBUTIONS = (
     "residual_low",
     "residual_high",
     "stop_error",
+    "max_sigma_b_ratio",
     "max_sigma_b_combined_ratio",
 )
 #: the vibration target the mode-aware plans are judged against [m/s^2]
@@ -210,8 +211,8 @@ def _markdown(config: WorkspaceConfig, summary: dict[str, Any]) -> str:
         "## Residual vibration per case [m/s^2] (p50 / p95 / max)",
         "",
         "| problem | case | solved | residual | slow (< 4 Hz) | fast | stop error | "
-        "corner stress / sigma_max |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "sigma_b / sigma_max, eq. (34) | corner stress / sigma_max, eq. (34') |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for problem, kind in PROBLEMS.items():
         for c in CASES:

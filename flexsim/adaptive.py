@@ -333,7 +333,7 @@ def replan_mode_aware(
     model: ReducedModel, trajectory: Trajectory, *, elastic_margin: float = 0.0
 ) -> Trajectory:
     """The mode-aware plan of ``trajectory``'s motion planned again on ``model`` (an identified
-    one): the same rule (band, ramp), grid and bounds, the elastic ones tightened by
+    one): the same rule (band, ramp, corner bound), grid and bounds, the elastic ones tightened by
     ``elastic_margin``, the shaper and d2Q_A bound at ``model``'s end-pose modes.
 
     Raises:
@@ -351,8 +351,11 @@ def replan_mode_aware(
     for name in ("Q_A", "dQ_A"):
         bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
         limits[name] = bound * (1.0 - elastic_margin)
-    base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()})
-    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]))
+    base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()},
+                          wall_tolerance=float(origin.get("wall_tolerance", 0.0)))  # fmt: skip
+    corner = origin.get("corner")
+    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]),
+                         None if corner is None else float(corner))  # fmt: skip
     kin = model.kinematics
     if meta["kind"] == "pctom":
         assert trajectory.chain is not None and trajectory.chain.line is not None

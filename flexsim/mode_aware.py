@@ -27,6 +27,7 @@ known-payload mismatch spec (:func:`frequency_band`, measured by
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -71,6 +72,8 @@ PROBLEMS = ("pctom", "ptptom")
 DEFAULT_BAND = 0.05
 #: dQ_A's ramp from 0 to its bound, in periods of the lowest lightly damped end-pose mode
 RAMP_PERIODS = 1.0
+#: the tube corners' stress bound of eq. (34') a mode-aware plan keeps, a fraction of sigma_max
+CORNER_FRACTION = 1.0
 
 
 @dataclass(frozen=True)
@@ -79,8 +82,15 @@ class ModeAwareRule:
 
     band: float = DEFAULT_BAND  # frequency uncertainty of the modes (fraction), SI shaper
     ramp_periods: float = RAMP_PERIODS  # dQ_A ramps over this many periods of f_1
+    #: the corner stress bound (eq. 34', a fraction of sigma_max); None: none
+    corner: float | None = CORNER_FRACTION
 
     def __post_init__(self) -> None:
+        if self.corner is not None and not (
+            isinstance(self.corner, float | int) and 0 < self.corner < math.inf
+        ):
+            raise ValueError(f"the corner bound must be a positive fraction of sigma_max or "
+                             f"None, got {self.corner!r}")  # fmt: skip
         if not (isinstance(self.band, float | int) and 0 < self.band < 1):
             raise ValueError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
         if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
@@ -138,16 +148,20 @@ def mode_aware_options(
 ) -> PlannerOptions:
     """``base`` (default options) with the elastic bounds, and the d2Q_A bound and shaper of
     ``rule`` at the end-pose modes, for problem ``kind`` ("pctom" or "ptptom"; the rule is
-    the same for both). A d2Q_A bound in ``base.limits`` is kept."""
+    the same for both), and the rule's corner bound (``sigma_corner``, at ``base``'s wall
+    tolerance). A d2Q_A or corner bound in ``base.limits`` is kept."""
     if kind not in PROBLEMS:
         raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(PROBLEMS)}")
     base = base or PlannerOptions()
     rule = rule or ModeAwareRule()
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
     ddQ, shaper = rule.settings(model, dQ)
-    limits = {"ddQ_A": ddQ.tolist(), **base.limits}
+    limits: dict[str, Any] = {"ddQ_A": ddQ.tolist(), **base.limits}
+    if rule.corner is not None and not {"sigma_corner", "M_corner"} & set(base.limits):
+        limits["sigma_corner"] = rule.corner
     given = {k: list(v) for k, v in base.limits.items()}
     origin = {"mode_aware": {"band": rule.band, "ramp_periods": rule.ramp_periods,
+                             "corner": rule.corner, "wall_tolerance": base.wall_tolerance,
                              "N": base.N, "limits": given}}  # fmt: skip
     return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper,
                                origin={**base.origin, **origin})  # fmt: skip

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from flexsim.codegen import MappedEvaluator, cached_library, source_digest
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, with_overrides
+from flexsim.stress import corner_rows, section_moments
 from flexsim.symbolic import time_derivatives
 
 __all__ = [
@@ -438,6 +439,34 @@ class ReducedModel:
         out = self.flat_compiled(*zz[:, keep], self._theta_rows(int(keep.sum())))
         res = {k: v[index] for k, v in zip(FLAT_OUTPUTS, out, strict=True)}
         return res if za.ndim == 3 else {k: v[0] for k, v in res.items()}
+
+    @property
+    def corner_function(self) -> ca.Function:
+        """(q_A, dq_A, ddq_A, theta) -> the tube corners' rows of eq. (34')
+        (:func:`flexsim.stress.corner_rows` at each beam's root) [N m], payload-parametric like
+        :attr:`parametric`."""
+
+        def build() -> ca.Function:
+            z, theta = [_sym(f"z{k}") for k in range(3)], ca.SX.sym("theta", 2)
+            rows = corner_rows(section_moments(self.params, z, theta))
+            return ca.Function("corner", [*z, theta], [rows])
+
+        return self._parametric("corner", build)
+
+    @property
+    def corner_compiled(self) -> MappedEvaluator:
+        """:attr:`corner_function` compiled to C (cached on disk, one library for every
+        payload)."""
+        return self._compiled("corner", lambda: self.corner_function)
+
+    def corner_rows(self, z: ArrayLike) -> FloatArray:
+        """(n, 4) M_in,i +- M_out,i at the roots of beams 1 and 2 [N m] (eq. 34',
+        :mod:`flexsim.stress`) at samples z (5, n, 3) or (3, n, 3): q_A and its derivatives."""
+        za = np.asarray(z, dtype=float)
+        if za.ndim != 3 or za.shape[0] < 3 or za.shape[-1] != 3:
+            raise ValueError(f"z must have shape (k, n, 3) with k >= 3, got {za.shape}")
+        (rows,) = self.corner_compiled(*za[:3], self._theta_rows(za.shape[1]))
+        return np.asarray(rows)
 
     def elbow_correction_expr(self, z: list[Any], payload: Any = None) -> tuple[Any, Any]:
         """(world, sensor frame): the elbow IMU's acceleration beyond the rigid kinematics at

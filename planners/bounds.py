@@ -13,34 +13,59 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.planners.points import BOUND_NAMES, ELASTIC, model_limits
-from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions
+from flexsim.planners.points import BOUND_NAMES, CORNER, ELASTIC, ROWS, limits_of, model_limits
+from flexsim.planners.problem import SIGMA_CORNER, InfeasibleProblemError, PlannerOptions
 from flexsim.reduced import ReducedModel
+from flexsim.stress import thin_wall_section_modulus
 
-__all__ = ["bound_names", "dense_check", "minimal_polynomial_duration", "plan_limits"]
+__all__ = [
+    "bound_names",
+    "corner_moment_bound",
+    "dense_check",
+    "minimal_polynomial_duration",
+    "plan_limits",
+]
 
 FloatArray = NDArray[np.float64]
 
 
+def corner_moment_bound(model: ReducedModel, fraction: float, wall_tolerance: float) -> FloatArray:
+    """The bound on |M_in| + |M_out| at each beam's root [N m] (2,) for a corner stress of
+    ``fraction`` sigma_max (eqs. 34', 35) with the wall ``wall_tolerance`` thinner."""
+    tube = model.params.tube
+    W = thin_wall_section_modulus(tube, wall_tolerance)
+    return np.full(2, fraction * tube.sigma_max * W)
+
+
 def plan_limits(model: ReducedModel, options: PlannerOptions) -> dict[str, FloatArray]:
     """Every bound of :data:`BOUND_NAMES` for a plan: the parameter file's, replaced by
-    ``options.limits`` where given (d2Q_A: +inf unless given)."""
+    ``options.limits`` where given (d2Q_A and the corner: +inf unless given; ``sigma_corner``
+    turned into :data:`CORNER` by :func:`corner_moment_bound`)."""
+    if options.wall_tolerance and SIGMA_CORNER not in options.limits:
+        raise ValueError(f"wall_tolerance {options.wall_tolerance:g} applies to the corner "
+                         f"bound; give it as {SIGMA_CORNER} (a fraction of sigma_max)")  # fmt: skip
     out = model_limits(model)
-    out.update({k: np.asarray(v, dtype=float) for k, v in options.limits.items()})
+    for k, v in options.limits.items():
+        if k == SIGMA_CORNER:
+            out[CORNER] = corner_moment_bound(model, v[0], options.wall_tolerance)
+        else:
+            out[k] = np.asarray(v, dtype=float)
     return out
 
 
 def bound_names(options: PlannerOptions, limits: Mapping[str, FloatArray]) -> list[str]:
     """The bounds a plan enforces: Q_M, dq_M and the jerk always; Q_A and dQ_A with the elastic
-    bounds; d2Q_A where it is finite."""
-    names = [n for n in BOUND_NAMES if n not in ELASTIC and n != "ddQ_A"]
+    bounds; d2Q_A and the corner where they are finite."""
+    names = [n for n in BOUND_NAMES if n not in (*ELASTIC, "ddQ_A", CORNER)]
     if options.elastic_limits:
         names += list(ELASTIC)
-    if np.all(np.isfinite(limits["ddQ_A"])):
-        names.append("ddQ_A")
-    elif np.any(np.isfinite(limits["ddQ_A"])):
-        raise ValueError("bound ddQ_A must be finite on every axis or on none")
-    return names
+    for n in ("ddQ_A", CORNER):
+        if np.all(np.isfinite(limits[n])):
+            names.append(n)
+        elif np.any(np.isfinite(limits[n])):
+            raise ValueError(f"bound {n} must be finite everywhere or nowhere, got "
+                             f"{np.asarray(limits[n]).tolist()}")  # fmt: skip
+    return [n for n in BOUND_NAMES if n in names]
 
 
 def dense_check(
@@ -54,10 +79,13 @@ def dense_check(
     f = model.flat_outputs(z)
     values = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
               "Q_A": f["Q_A"], "dQ_A": f["dQ_A"], "ddQ_A": f["ddQ_A"]}  # fmt: skip
+    if CORNER in names:
+        values[CORNER] = model.corner_rows(z)
     lim = model_limits(model) if limits is None else limits
     out = {}
     for n in names:
-        ratio = np.max(np.abs(values[n]) / np.asarray(lim[n]))
+        bound = limits_of(lim, [n]) if n in ROWS else np.asarray(lim[n])
+        ratio = np.max(np.abs(values[n]) / bound)
         out[n] = float(100.0 * (ratio - 1.0))
     return out
 

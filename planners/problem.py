@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.planners.points import BOUND_NAMES
+from flexsim.planners.points import BOUND_NAMES, CORNER
 from flexsim.planners.polynomial import rest_to_rest_polynomial
 from flexsim.shaping import Shaper
 
 __all__ = [
     "MAX_N",
     "POLY_SCALE",
+    "SIGMA_CORNER",
     "SOLVERS",
     "InfeasibleProblemError",
     "PlannerOptions",
@@ -109,32 +110,50 @@ class InfeasibleProblemError(ValueError):
     """The bounds cannot be met (e.g. a bound below the static gravity torque somewhere)."""
 
 
-def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, float, float]]:
-    """Validated bound overrides: name -> 3 positive values (a single value for every axis).
+#: the corner bound as a fraction of sigma_max (eq. 35), turned into :data:`CORNER` [N m] with
+#: the section modulus at ``PlannerOptions.wall_tolerance``
+#: (:func:`flexsim.planners.bounds.plan_limits`)
+SIGMA_CORNER = "sigma_corner"
+
+
+def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
+    """Validated bound overrides: name -> positive values, one for every axis or three
+    (:data:`CORNER`: one for both beams or two, in N m), or ``sigma_corner``: the corner
+    bound as one fraction of sigma_max.
 
     Raises:
-        ValueError: an unknown name (the valid ones listed) or a value that is not one or three
-            positive numbers (d2Q_A may be inf: no bound)."""
-    out: dict[str, tuple[float, float, float]] = {}
+        ValueError: an unknown name (the valid ones listed), a value that is not one or three
+            positive numbers (d2Q_A and the corner may be inf: no bound), or the corner bound
+            given both ways."""
+    out: dict[str, tuple[float, ...]] = {}
+    valid = (*BOUND_NAMES, SIGMA_CORNER)
+    if SIGMA_CORNER in limits and CORNER in limits:
+        raise ValueError(f"give the corner bound once: {SIGMA_CORNER} (a fraction of "
+                         f"sigma_max) or {CORNER} (N m per beam), not both")  # fmt: skip
     for name, value in limits.items():
-        if name not in BOUND_NAMES:
-            raise ValueError(f"unknown bound {name!r}; valid: {', '.join(BOUND_NAMES)}")
+        if name not in valid:
+            raise ValueError(f"unknown bound {name!r}; valid: {', '.join(valid)}")
+        n_values = {CORNER: 2, SIGMA_CORNER: 1}.get(name, 3)
+        what = {2: "one or two (beam 1, beam 2) positive finite numbers",
+                1: "one positive finite number",
+                3: "one or three positive finite numbers"}[n_values]  # fmt: skip
         try:
             v = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"bound {name} must be a number or 3 numbers, got {value!r}") from None
+            count = "a number" + (f" or {n_values} numbers" if n_values > 1 else "")
+            raise ValueError(f"bound {name} must be {count}, got {value!r}") from None
         if v.size == 1:
-            v = np.repeat(v, 3)
-        finite_ok = name == "ddQ_A"
+            v = np.repeat(v, n_values)
+        finite_ok = name in ("ddQ_A", CORNER)
         if (
-            v.size != 3
+            v.size != n_values
             or np.any(np.isnan(v))
             or np.any(v <= 0)
             or (not finite_ok and not np.all(np.isfinite(v)))
         ):
-            raise ValueError(f"bound {name} must be one or three positive finite numbers, got "
+            raise ValueError(f"bound {name} must be {what}, got "
                              f"{np.asarray(value).tolist()!r}")  # fmt: skip
-        out[name] = (float(v[0]), float(v[1]), float(v[2]))
+        out[name] = tuple(float(x) for x in v)
     return out
 
 
@@ -157,7 +176,12 @@ class PlannerOptions:
             bounds, so 0.5: at more than half the bound); None: every row.
         limits: bounds that replace the parameter file's for this plan, name -> one value for
             every axis or three (:data:`BOUND_NAMES`; ``ddQ_A``, the bound on d2Q_A/dt2, has no
-            value in the parameter file and is used only when given here).
+            value in the parameter file and is used only when given here), and the tube
+            corners' bound of eq. (34') (:mod:`flexsim.stress`, none unless given): as
+            ``sigma_corner``, a fraction of sigma_max (eq. 35), or as ``M_corner``, the bound on
+            |M_in| + |M_out| at each beam's root [N m].
+        wall_tolerance: ``sigma_corner`` holds for a wall this fraction thinner than the
+            parameter file's (the section modulus of the thinnest wall).
         shaper: the plan is the trajectory the robot receives after this input shaper
             (:mod:`flexsim.shaping`): every bound holds on the shaped trajectory; see
             :func:`solve_shaped`. None: no shaping.
@@ -179,6 +203,7 @@ class PlannerOptions:
     coarse_N: int | None = None
     screen_margin: float | None = 0.5
     limits: Mapping[str, Any] = field(default_factory=dict)
+    wall_tolerance: float = 0.0
     shaper: Shaper | None = None
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     solver: str = "ipopt"
@@ -194,6 +219,9 @@ class PlannerOptions:
                              "grows with N: N = 200 plans in about a second)")  # fmt: skip
         if self.coarse_N is not None and self.coarse_N < 4:
             raise ValueError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
+        if not (isinstance(self.wall_tolerance, (int, float)) and 0 <= self.wall_tolerance < 1):
+            raise ValueError(f"wall_tolerance must be a fraction in [0, 1), got "
+                             f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
         if self.regularization < 0:
             raise ValueError(f"regularization must be >= 0, got {self.regularization}")
         if self.solver not in SOLVERS:

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from flexsim.chain import ChainSpline
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.nlp import fatrop_solver, nlp_solver
-from flexsim.planners.points import PointType, point_type_for
+from flexsim.planners.points import CORNER, PointType, point_type_for
 from flexsim.planners.problem import (
     PlannerOptions,
     PlanningError,
@@ -218,7 +218,7 @@ def solve(
     limits = plan_limits(model, options)
     names = bound_names(options, limits)
     say(f"{problem.kind}: building the constraint functions (compiled once, then cached)")
-    full = point_type_for(problem, model).with_limits(limits)
+    full = point_type_for(problem, model, corner=CORNER in names).with_limits(limits)
     grid = Grid(d, N, problem.scale, T_guess, shifts, weights)
     rows = row_bounds(full, names, grid, problem.jerk_is_state)
     D, b = grid.linear_constraints(problem.x_start, problem.x_end)
@@ -312,7 +312,7 @@ def solve(
             gval = np.asarray(sol["g"]).ravel()
             viol = np.maximum(gval - rows.ub[keep], rows.lb[keep] - gval)
             i = int(np.argmax(viol))
-            where = describe_row(int(keep[i]), grid.n_lin, grid.Np, full.m)
+            where = describe_row(int(keep[i]), grid.n_lin, grid.Np, full.m, full.names)
             outcome = SolveStatus.from_ipopt(status)
             raise PlanningError(
                 f"{problem.kind}: IPOPT did not converge: status {status} ({outcome.message}) "

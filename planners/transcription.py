@@ -29,7 +29,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from flexsim.chain import chain_matrices
 from flexsim.planners import assembly
-from flexsim.planners.points import BOUND_NAMES, CONTROL_DEPENDENT, PointType, point_bounds
+from flexsim.planners.points import (
+    BOUND_NAMES,
+    CONTROL_DEPENDENT,
+    CORNER,
+    PointType,
+    point_bounds,
+)
 
 __all__ = [
     "Grid",
@@ -279,8 +285,7 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
     # nor is d2Q_A, its derivative
     per_point = np.ones(full.m, dtype=bool)
     for name in ("dQ_A", "ddQ_A"):
-        k = BOUND_NAMES.index(name)
-        per_point[3 * k : 3 * k + 3] = False
+        per_point[full.rows[name]] = False
     k = CONTROL_DEPENDENT.index("ddQ_A")
     n_left = 3 * len(CONTROL_DEPENDENT)
     per_point[full.m - n_left + 3 * k : full.m - n_left + 3 * k + 3] = False
@@ -301,9 +306,15 @@ def row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
     return np.concatenate([lin, G.T.ravel()])
 
 
-def describe_row(i: int, n_lin: int, N: int, per_point: int) -> str:
-    """Human-readable name of constraint row ``i`` (``N``: intervals of the points' grid)."""
-    labels = [f"{n}[{a}]" for n in BOUND_NAMES for a in range(3)]
+def describe_row(
+    i: int, n_lin: int, N: int, per_point: int, names: Sequence[str] = BOUND_NAMES[:-1]
+) -> str:
+    """Human-readable name of constraint row ``i`` (``N``: intervals of the points' grid,
+    ``names``: the point's bounded quantities, :attr:`PointType.names`)."""
+    corner = ["beam 1 M_in + M_out", "beam 1 M_in - M_out", "beam 2 M_in + M_out",
+              "beam 2 M_in - M_out"]  # fmt: skip
+    labels = [lab for n in names
+              for lab in (corner if n == CORNER else [f"{n}[{a}]" for a in range(3)])]  # fmt: skip
     if i < n_lin:
         return "dynamics or boundary condition"
     pt, row = divmod(i - n_lin, per_point)

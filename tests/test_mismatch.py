@@ -97,11 +97,20 @@ def test_report_files_and_robustness_numbers(pool_table: Path) -> None:
     rob = s["analysis"]["robustness"]["pctom"]["residual_vibration"]
     # two samples: the 95th percentile interpolates between them
     assert rob["p95_with"] == pytest.approx(with_b[0] + 0.95 * (with_b[1] - with_b[0]))
-    assert "95th percentile" in (folder / "summary.md").read_text()
+    md = (folder / "summary.md").read_text()
+    assert "95th percentile" in md
+    # eq. (34) per direction and the tube corner, both directions together (eq. 34')
+    corner = s["analysis"]["robustness"]["pctom"]["max_sigma_b_combined_ratio"]
+    with_c = sorted(float(r["max_sigma_b_combined_ratio"]) for r in rows
+                    if r["case"] == "pctom_elastic")  # fmt: skip
+    assert corner["p95_with"] == pytest.approx(with_c[0] + 0.95 * (with_c[1] - with_c[0]))
+    assert with_c[0] > 1.0  # the paper's bounds do not keep the corner within sigma_max
+    assert "corner stress / sigma_max (eq. 34')" in md
     # the figure names what it shows: readable titles and cases, the chance band of rho
     layout = s["layout"]
     titles = [p["title"] for p in layout]
     assert "residual TCP vibration [m/s^2]" in titles and "max |Q_A| [N m]" in titles
+    assert "max tube-corner stress / sigma_max, eq. (34') [1]" in titles
     raw = ("residual_vibration", "rms_tcp_acc_error", "max_sigma_b_ratio", "max_abs_", "max_tcp")
     assert not any(r in t for t in titles for r in raw), titles  # no column names
     rho = [p for p in layout if p["title"].startswith("rank correlation")]

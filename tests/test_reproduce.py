@@ -24,12 +24,13 @@ CASE_KEYS = ("t_e", "rms_tcp_acc_error", "residual_vibration", "max_abs_Q_A", "m
 BOUNDS = {"Q_A": [185.0] * 3, "dQ_A": [1200.0] * 3}
 
 
-def _case(t_e: float, vib: float, q: float, dq: float, sig: float) -> dict[str, Any]:
+def _case(t_e: float, vib: float, q: float, dq: float, sig: float,
+          corner: float | None = None) -> dict[str, Any]:  # fmt: skip
     return {"t_e": t_e, "rms_tcp_acc_error": vib, "residual_vibration": vib,
             "max_abs_Q_A": [q, 0.0, 0.0], "max_abs_dQ_A": [0.0, dq, 0.0],
             "max_abs_Q_A_des": [min(q, 185.0)] * 3, "max_abs_dQ_A_des": [min(dq, 1200.0)] * 3,
             "max_sigma_b_ratio": sig, "max_sigma_b_ratio_est": sig,
-            "max_sigma_b_combined_ratio": 1.4 * sig}  # fmt: skip
+            "max_sigma_b_combined_ratio": sig if corner is None else corner}  # fmt: skip
 
 
 def test_claims_on_the_paper_like_numbers() -> None:
@@ -42,6 +43,23 @@ def test_claims_on_the_paper_like_numbers() -> None:
     claims = rep.check_claims(cases, BOUNDS)
     assert len(claims) == 8 and all(c["holds"] for c in claims), claims
     assert "18.7 % faster" in claims[-1]["evidence"]
+
+
+def test_the_stress_claim_holds_only_where_eq_34_and_the_corner_hold() -> None:
+    """Eq. (34) under sigma_max per direction but the tube corner (both together, eq. 34')
+    over it: the claim does not hold, and says which part."""
+    cases = {
+        "pctom_elastic": _case(0.797, 0.1, 185.0, 1200.0, 0.92, corner=1.31),
+        "pctom_none": _case(0.62, 1.0, 250.0, 3000.0, 1.3, corner=1.9),
+        "ptptom_elastic": _case(0.648, 0.1, 180.0, 1100.0, 0.9),
+        "ptptom_none": _case(0.5, 1.0, 300.0, 9000.0, 1.6),
+    }
+    (stress,) = [c for c in rep.check_claims(cases, BOUNDS) if "sigma_b" in c["claim"]]
+    assert not stress["holds"] and stress["holds_eq34"] and not stress["holds_corner"]
+    assert stress["evidence"].startswith("eq. (34) holds, the corner does not")
+    cases["pctom_elastic"] = _case(0.797, 0.1, 185.0, 1200.0, 0.92, corner=0.97)
+    (stress,) = [c for c in rep.check_claims(cases, BOUNDS) if "sigma_b" in c["claim"]]
+    assert stress["holds"] and stress["evidence"].startswith("both hold")
 
 
 def test_mode_aware_checks_name_what_misses() -> None:
@@ -63,6 +81,9 @@ def test_mode_aware_checks_name_what_misses() -> None:
     assert not ptp["holds"]
     failed = {k for k, ok in ptp["checks"].items() if not ok}
     assert failed == {"residual_vibration", "reduction", "time_ratio", "dQ_A_ratio"}
+    over = dict(cases, ptptom_mode_aware=planned(_case(0.744, 1.2, 185.0, 1560.0, 0.9, 1.04), 0.2))
+    (_, ptp) = rep.check_mode_aware(over, BOUNDS)
+    assert not ptp["checks"]["corner_ratio"] and "corner stress 1.040 sigma_max" in ptp["evidence"]
     assert "+20.0 % against the elastic plan" in ptp["evidence"]
     assert "130 % of its bound (axis 2)" in ptp["evidence"]
 
@@ -201,8 +222,11 @@ def test_figure_pairs_share_y_limits_and_name_every_curve(
             layout = _layout(ctx, mod)
             if j < 2:  # the pair: the same limits
                 assert [p["ylim"] for p in layout] == [p["ylim"] for p in first], mod
-            else:  # the mode-aware figure: the pair's, widened only to fit its own run
-                for p, q in zip(layout, first, strict=True):
+            else:  # the mode-aware figure: the pair's, widened only to fit its own run (its
+                # own panels beyond the pair's, d2Q_A, have no counterpart)
+                own = {p["ylabel"]: p for p in layout}
+                for q in first:
+                    p = own[q["ylabel"]]
                     assert p["ylim"][0] <= q["ylim"][0] and p["ylim"][1] >= q["ylim"][1], mod
             for panel in layout:
                 for entry in LEGENDS[kind]:
@@ -273,3 +297,13 @@ def test_every_figure_has_a_title_labels_and_legend_and_no_text_off_its_canvas(
         assert canvas["off_canvas"] == [], (mod, canvas["off_canvas"])
         for panel in layout:
             assert panel["ylabel"].strip() and panel["legend"], (mod, panel)
+    # the mode-aware torque figures draw the d2Q_A bound they add, with the planned d2Q_A
+    for mod in ("fig12ma_ptptom_torque_mode_aware", "fig14ma_pctom_torque_mode_aware"):
+        s = json.loads((ctx.out / mod / "summary.json").read_text())
+        dd = [p for p in s["layout"] if "ddot{Q}" in p["ylabel"]]
+        assert len(dd) == 3, (mod, [p["ylabel"] for p in s["layout"]])
+        bound = s["bounds"]["ddQ_A"]
+        for i, panel in enumerate(dd):
+            assert panel["ylim"][1] == pytest.approx(1.15 * bound[i])
+        assert any("bound" in e and "ddot" in e for e in dd[0]["legend"])
+        assert 0.9 < s["peak_ddQ_A_planned_ratio"] < 1.01

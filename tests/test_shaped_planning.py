@@ -108,6 +108,9 @@ def test_limit_checks_name_the_bad_value() -> None:
         ("Q_A=-1", "bound Q_A must be one or three positive"),
         ("Q_A=abc", "--limit Q_A: not a number"),
         ("Q_A", "--limit must be NAME=VALUE"),
+        ("sigma_corner=-1", "bound sigma_corner must be one positive finite number"),
+        ("sigma_corner=1,2", "bound sigma_corner must be one positive finite number"),
+        ("M_corner=1,2,3", "bound M_corner must be one or two (beam 1, beam 2) positive"),
     ],
 )
 def test_cli_limit_errors(

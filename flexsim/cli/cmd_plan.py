@@ -148,7 +148,8 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.planners.problem import PlannerOptions
 
     check_output_file(args.out, ".npz", "--out")
-    opts = PlannerOptions(N=args.grid, solver=args.solver)  # checks N before any work
+    # checks N and the wall tolerance before any work
+    opts = PlannerOptions(N=args.grid, solver=args.solver, wall_tolerance=args.wall_tolerance)
     params = plan_params(args)
     model = build_reduced_model(params)
     if args.shaper_band is not None and not (args.mode_aware or args.shaper == "si"):
@@ -160,9 +161,14 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
         rule = ModeAwareRule() if args.shaper_band is None else ModeAwareRule(band=args.shaper_band)
         opts = mode_aware_options(model, args.planner, opts, rule)
     # explicit bounds and shaper replace the mode-aware plan's
+    given = _parse_limits(args.limit)
+    limits = {**opts.limits, **given}
+    if {"sigma_corner", "M_corner"} & set(given):  # the corner bound given either way
+        limits = {k: v for k, v in limits.items()
+                  if k in given or k not in ("sigma_corner", "M_corner")}  # fmt: skip
     opts = dataclasses.replace(
         opts,
-        limits={**opts.limits, **_parse_limits(args.limit)},
+        limits=limits,
         shaper=_shaper(args, model) if args.shaper != "none" else opts.shaper,
     )
     res = plan_case(model, Case(args.planner, not args.no_elastic_limits), opts, progress=report)

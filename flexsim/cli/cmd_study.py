@@ -51,6 +51,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         grid=50 if args.quick else 200,
         params_path=str(args.params) if args.params is not None else None,
         adaptive=args.adaptive, settle=ADAPTIVE_SETTLE if args.adaptive else 0.1,
+        wall_tolerance=args.wall_tolerance,
         **({} if args.adapt_margin is None else {"adapt_margin_per_kg": args.adapt_margin}),
     )  # fmt: skip
     if args.adapt_margin is not None and not args.adaptive:

@@ -315,7 +315,17 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="NAME=VALUE",
             help="replace a bound of the parameter file for this plan (repeatable, each "
             "name once; one value or three per axis), names: Q_M_motor, dq_M, d3q_A, "
-            "Q_A, dQ_A, and ddQ_A (d2Q_A/dt2, none unless given)",
+            "Q_A, dQ_A, and ddQ_A (d2Q_A/dt2, none unless given); sigma_corner=FRACTION: "
+            "the tube corners' stress (|M_in| + |M_out|) / W at each beam's root within "
+            "FRACTION x sigma_max, eq. (34') (none unless given; --mode-aware: 1)",
+        )
+        tp.add_argument(
+            "--wall-tolerance",
+            type=float,
+            default=0.0,
+            metavar="FRACTION",
+            help="the sigma_corner bound holds for a wall this much thinner than the "
+            "parameter file's (W of the thinnest wall; default 0)",
         )
         tp.add_argument(
             "--shaper",
@@ -547,6 +557,14 @@ def build_parser() -> argparse.ArgumentParser:
         "for it (the study goes to OUT/mismatch_adaptive)",
     )
     _adapt_margin(mm)
+    mm.add_argument(
+        "--wall-tolerance",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="the mode-aware plans' tube-corner bound holds for a wall this much thinner "
+        "than the parameter file's (default 0)",
+    )
     mm.add_argument(
         "--compare",
         type=Path,
