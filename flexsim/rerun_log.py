@@ -46,6 +46,7 @@ from flexsim.runlog import RunLog
 __all__ = [
     "DEFAULT_VIEWER",
     "Bounds",
+    "RecordingWriteError",
     "ViewerUnavailableError",
     "blueprint",
     "log_run",
@@ -61,6 +62,9 @@ JOINTS = ("axis1", "axis2", "axis3")
 TIMELINE = "t"
 #: where ``rr.spawn`` starts its viewer, and the default of ``--connect``
 DEFAULT_VIEWER = "rerun+http://127.0.0.1:9876/proxy"
+#: the longest a recording's final flush may wait [s]: the file writer writes while the run is
+#: logged, so little is left at the end; one that died mid-file (a full disk) never finishes
+FLUSH_TIMEOUT = 30.0
 #: colours of the runs in one recording, by controller or label (others cycle through _CYCLE)
 _COLOURS = {
     "ac": (60, 120, 220),
@@ -95,6 +99,13 @@ QUANTITIES = {
 
 class ViewerUnavailableError(ConnectionError):
     """No rerun viewer can be started or reached (no display, or nothing at the address)."""
+
+
+class RecordingWriteError(OSError):
+    """A recording's file could not be written (rerun's file writer stopped: a full disk, a
+    removed folder). With rerun-sdk 0.46.1 the stream of such a writer can hang when it is
+    dropped and at interpreter exit, so a program that gets this error should end with
+    ``os._exit`` (the ``flexsim`` command does)."""
 
 
 @dataclass(frozen=True)
@@ -206,12 +217,16 @@ def recording(
     try:
         yield rec
         try:
-            rec.flush()
+            # bounded: a file writer that died mid-file (a full disk) can leave rerun's
+            # default flush (no time limit) waiting for ever
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)
             rec.disconnect()
         except RuntimeError as e:  # rerun's file writer stopped (ENOSPC, a removed folder)
             if part is None:
                 raise
-            raise OSError(f"cannot write the recording {path}: {e} (is the disk full?)") from None
+            raise RecordingWriteError(
+                f"cannot write the recording {path}: {e} (is the disk full?)"
+            ) from None
         if part is not None:
             os.replace(part, Path(path))  # type: ignore[arg-type]
     finally:

@@ -312,6 +312,61 @@ def test_a_recording_that_cannot_be_written_leaves_nothing(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["poly.npz"]
 
 
+def test_rerun_log_lines_are_off_unless_asked_for() -> None:
+    """rerun's Rust logger (set up when rerun is imported) prints raw lines beside the
+    command's own message when its file writer fails (a full disk): a command turns it off
+    before anything imports rerun, unless -v asks for everything or the user set RUST_LOG."""
+    code = ("import os, sys; from flexsim.cli import main; main(sys.argv[1:]); "
+            "print(os.environ.get('RUST_LOG'))")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+
+    def run(*args: str, **extra: str) -> str:
+        res = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                             text=True, timeout=120, env={**env, **extra})  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        return res.stdout.split()[-1]
+
+    assert run("cache", "info", "-q") == "off"
+    assert run("cache", "info", "-v") == "None"
+    assert run("cache", "info", "-q", RUST_LOG="warn") == "warn"
+
+
+@pytest.mark.slow
+def test_a_recording_that_hits_the_file_size_limit_ends_in_one_line(tmp_path: Path) -> None:
+    """A real write failure of rerun's file writer (the file-size limit, which a full disk acts
+    like): exit 2 with one line naming the recording, nothing left, and no hang (rerun's flush
+    of a dead writer is bounded by FLUSH_TIMEOUT, and the program ends without dropping it).
+    Slow: the flush may wait that long."""
+    import resource
+
+    from flexsim.rerun_log import FLUSH_TIMEOUT
+
+    poly, out, rrd = tmp_path / "poly.npz", tmp_path / "run.npz", tmp_path / "run.rrd"
+    assert _cli("plan", "poly", "--duration", "0.3", "--out", str(poly), "-q").returncode == 0
+    args = ("simulate", str(poly), "--controller", "pd", "--plant", "reduced", "--settle", "0.05",
+            "--hold", "0.05", "--out", str(out), "--rrd", str(rrd), "-q")  # fmt: skip
+    first = _cli(*args)  # compiles what it needs, so the limited run writes only its outputs
+    assert first.returncode == 0, first.stderr
+    limit = (rrd.stat().st_size + out.stat().st_size) // 2  # the run log fits, the recording not
+    assert out.stat().st_size < limit < rrd.stat().st_size
+    out.unlink()
+    rrd.unlink()
+
+    def limited() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+    res = subprocess.run([sys.executable, "-m", "flexsim", *args], capture_output=True, text=True,
+                         env=env, preexec_fn=limited, timeout=FLUSH_TIMEOUT + 120)  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f"flexsim: error: cannot write the recording {rrd}: "
+    ), res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["poly.npz"]
+
+
 def test_a_figure_is_written_whole_or_not_at_all(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -99,6 +99,11 @@ def main(argv: Sequence[str] | None = None, *, _last: bool = False) -> int:
     from flexsim.cli.report import Reporter
 
     report = Reporter(args.verbosity)
+    if args.verbosity <= 0:
+        # rerun's own log lines (its Rust logger, set up when rerun is imported) repeat in raw
+        # form what the command reports in its words, e.g. a recording that cannot be written;
+        # -v keeps them, and so does a RUST_LOG the user set
+        os.environ.setdefault("RUST_LOG", "off")
     root = logging.getLogger("flexsim")
     root.addHandler(report)
     root.setLevel(logging.INFO)
@@ -132,6 +137,13 @@ def main(argv: Sequence[str] | None = None, *, _last: bool = False) -> int:
             )
         else:
             print(f"flexsim: error: {_cut(str(e))}", file=sys.stderr)
+        rerun_log = sys.modules.get("flexsim.rerun_log")
+        if _last and rerun_log is not None and isinstance(e, rerun_log.RecordingWriteError):
+            # the recording's stream, its file writer dead, would hang when dropped and at
+            # exit (rerun-sdk 0.46.1): the program ends here, its outputs already removed
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
         return code
     finally:
         if _last:  # the program ends with this command's code, whatever arrives now
