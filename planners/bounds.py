@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.option_rules import check_options
 from flexsim.planners.points import BOUND_NAMES, CORNER, ELASTIC, ROWS, limits_of, model_limits
 from flexsim.planners.problem import SIGMA_CORNER, InfeasibleProblemError, PlannerOptions
 from flexsim.reduced import ReducedModel
@@ -41,9 +42,8 @@ def plan_limits(model: ReducedModel, options: PlannerOptions) -> dict[str, Float
     """Every bound of :data:`BOUND_NAMES` for a plan: the parameter file's, replaced by
     ``options.limits`` where given (d2Q_A and the corner: +inf unless given; ``sigma_corner``
     turned into :data:`CORNER` by :func:`corner_moment_bound`)."""
-    if options.wall_tolerance and SIGMA_CORNER not in options.limits:
-        raise ValueError(f"wall_tolerance {options.wall_tolerance:g} applies to the corner "
-                         f"bound; give it as {SIGMA_CORNER} (a fraction of sigma_max)")  # fmt: skip
+    check_options({"wall_tolerance": options.wall_tolerance,
+                   "sigma_corner": SIGMA_CORNER in options.limits})  # fmt: skip
     out = model_limits(model)
     for k, v in options.limits.items():
         if k == SIGMA_CORNER:

@@ -394,3 +394,27 @@ def test_a_figure_is_written_whole_or_not_at_all(
     with pytest.raises(OSError, match=r"fig\.pdf"):
         common.save_figure(fig, tmp_path / "fig.png", pdf=True)
     assert not list(tmp_path.iterdir())
+
+
+def test_every_option_rule_is_an_error_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each rule of the one table the commands and the library share (flexsim.option_rules),
+    broken by its example command line: exit 2, one line naming the option and what it is for,
+    and no output written."""
+    from flexsim.cli import main
+    from flexsim.option_rules import RULES
+
+    traj = tmp_path / "poly.npz"
+    assert main(["plan", "poly", "--duration", "0.3", "--out", str(traj), "-q"]) == 0
+    capsys.readouterr()
+    assert RULES and all(r.example for r in RULES)
+    for rule in RULES:
+        folder = tmp_path / rule.option
+        folder.mkdir()
+        args = [a.format(traj=traj, dir=folder) for a in rule.example]
+        assert main([*args, "-q"]) == 2, rule.option
+        err = capsys.readouterr().err.strip()
+        flag = f"--{rule.option.replace('_', '-')}"
+        assert err.startswith(f"flexsim: error: {flag} ") and f"is {rule.why}" in err, err
+        assert "\n" not in err and not any(folder.iterdir()), (rule.option, err)

@@ -202,5 +202,9 @@ def test_corner_bound_options_are_checked(model: ReducedModel) -> None:
         PlannerOptions(limits={"M_corner": 200.0, "sigma_corner": 1.0})
     with pytest.raises(ValueError, match=r"wall_tolerance must be a fraction in \[0, 1\)"):
         PlannerOptions(wall_tolerance=1.2)
-    with pytest.raises(ValueError, match=r"wall_tolerance 0.1 applies to the corner bound"):
+    with pytest.raises(
+        ValueError,
+        match=r"wall_tolerance 0.1 is the wall the tube-corner bound "
+        r"holds for: give the mode-aware options .* or limits\['sigma_corner'\]",
+    ):
         plan_limits(model, PlannerOptions(wall_tolerance=0.1))

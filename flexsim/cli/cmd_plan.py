@@ -11,6 +11,7 @@ from typing import Any
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
 from flexsim.files import check_output_file
+from flexsim.option_rules import check_options
 from flexsim.params import RobotParams, load_params, with_overrides
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.shaping import Shaper
@@ -148,20 +149,18 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.planners.problem import PlannerOptions
 
     check_output_file(args.out, ".npz", "--out")
+    given = _parse_limits(args.limit)
+    check_options({**vars(args), "sigma_corner": "sigma_corner" in given}, cli=True)
     # checks N and the wall tolerance before any work
     opts = PlannerOptions(N=args.grid, solver=args.solver, wall_tolerance=args.wall_tolerance)
     params = plan_params(args)
     model = build_reduced_model(params)
-    if args.shaper_band is not None and not (args.mode_aware or args.shaper == "si"):
-        raise ValueError("--shaper-band is the band of --shaper si and of --mode-aware; give "
-                         "one of them")  # fmt: skip
     if args.mode_aware:
         from flexsim.mode_aware import ModeAwareRule, mode_aware_options
 
         rule = ModeAwareRule() if args.shaper_band is None else ModeAwareRule(band=args.shaper_band)
         opts = mode_aware_options(model, args.planner, opts, rule)
     # explicit bounds and shaper replace the mode-aware plan's
-    given = _parse_limits(args.limit)
     limits = {**opts.limits, **given}
     if {"sigma_corner", "M_corner"} & set(given):  # the corner bound given either way
         limits = {k: v for k, v in limits.items()

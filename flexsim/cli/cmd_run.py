@@ -7,6 +7,7 @@ import argparse
 from flexsim.cli.output import print_json, vec
 from flexsim.cli.report import Reporter
 from flexsim.files import check_output_file
+from flexsim.option_rules import check_options
 from flexsim.params import load_params
 from flexsim.reduced import build_reduced_model
 
@@ -42,10 +43,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     check_output_file(args.out, ".npz", "--out", inputs=[args.trajectory])
     if args.rrd is not None:
         check_output_file(args.rrd, ".rrd", "--rrd", inputs=[args.trajectory, args.out])
-    if args.plant == "reduced" and args.payload is not None:
-        raise ValueError("--payload changes the simulated MJCF robot, and --plant reduced "
-                         "simulates the reduced model; give the payload in a parameter file "
-                         "(--params, payload.mass) to change both")  # fmt: skip
+    check_options(vars(args), cli=True)
     check_viewer(spawn=args.spawn, connect=args.connect)
     traj = Trajectory.load(args.trajectory)
     params = load_params(args.params)
@@ -75,8 +73,6 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         noise=SensorNoise(acc=args.noise_acc, seed=args.seed),
     )  # fmt: skip
     adapter = None
-    if args.adapt_margin is not None and not args.adaptive:
-        raise ValueError("--adapt-margin is the margin of an adaptive run: give --adaptive too")
     if args.adaptive:
         from flexsim.adaptive import AdaptOptions, PayloadAdapter
 

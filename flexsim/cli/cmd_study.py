@@ -7,6 +7,7 @@ import argparse
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
 from flexsim.experiments.common import Context
+from flexsim.option_rules import check_options
 
 __all__ = ["experiment", "mismatch", "pareto", "reproduce", "workspace"]
 
@@ -45,6 +46,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         if args.cases is None
         else tuple(c for c in map(str.strip, args.cases.split(",")) if c)
     )
+    check_options(vars(args), cli=True)
     security = _security(args)
     config = StudyConfig(
         samples=args.samples, seed=args.seed, spec=load_spec(args.spec), cases=cases,
@@ -54,8 +56,6 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         wall_tolerance=args.wall_tolerance,
         **({} if args.adapt_margin is None else {"adapt_margin_per_kg": args.adapt_margin}),
     )  # fmt: skip
-    if args.adapt_margin is not None and not args.adaptive:
-        raise ValueError("--adapt-margin is the margin of an adaptive study: give --adaptive too")
     for other in args.compare:
         if not (other / "summary.json").is_file():
             raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")
