@@ -116,6 +116,10 @@ class StudyConfig:
         if not (isinstance(self.wall_tolerance, float | int) and 0 <= self.wall_tolerance < 1):
             raise ValueError(f"wall_tolerance must be a fraction in [0, 1), got "
                              f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
+        if self.wall_tolerance and not set(self.cases) & set(MODE_AWARE_CASES):
+            raise ValueError(f"wall_tolerance {self.wall_tolerance:g} is the wall the mode-aware "
+                             f"plans' corner bound holds for; the cases {list(self.cases)} have "
+                             f"none (add {' or '.join(MODE_AWARE_CASES)})")  # fmt: skip
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
             raise ValueError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:

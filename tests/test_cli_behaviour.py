@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -418,3 +419,26 @@ def test_every_option_rule_is_an_error_before_any_work(
         flag = f"--{rule.option.replace('_', '-')}"
         assert err.startswith(f"flexsim: error: {flag} ") and f"is {rule.why}" in err, err
         assert "\n" not in err and not any(folder.iterdir()), (rule.option, err)
+
+
+def test_a_study_takes_a_wall_tolerance_for_its_mode_aware_cases(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``mismatch --wall-tolerance`` is the mode-aware cases' (the study's config carries it to
+    their plans); without such a case it is refused, naming them."""
+    from flexsim.cli import main
+    from flexsim.experiments import mismatch as mm
+
+    seen: list[float] = []
+
+    def study(config: Any, *a: Any, **k: Any) -> None:
+        seen.append(config.wall_tolerance)
+        raise KeyboardInterrupt  # stop before any plan: the options were accepted
+
+    monkeypatch.setattr(mm, "run_study", study)
+    base = ["mismatch", "--samples", "1", "--quick", "--wall-tolerance", "0.1", "--out",
+            str(tmp_path), "-q"]  # fmt: skip
+    assert main([*base, "--cases", "pctom_mode_aware"]) == 130 and seen == [0.1]
+    capsys.readouterr()
+    assert main(base) == 2
+    assert "the cases ['pctom_elastic'," in capsys.readouterr().err

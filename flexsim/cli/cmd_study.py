@@ -46,7 +46,8 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
         if args.cases is None
         else tuple(c for c in map(str.strip, args.cases.split(",")) if c)
     )
-    check_options(vars(args), cli=True)
+    # a study's --wall-tolerance is its mode-aware cases' (StudyConfig checks it against them)
+    check_options({k: v for k, v in vars(args).items() if k != "wall_tolerance"}, cli=True)
     security = _security(args)
     config = StudyConfig(
         samples=args.samples, seed=args.seed, spec=load_spec(args.spec), cases=cases,
