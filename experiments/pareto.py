@@ -35,12 +35,13 @@ import re
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale
+from flexsim.atomic import atomic_write_text, clean_stale, undone_on_write_failure
 from flexsim.experiments.common import Context, save_figure
 from flexsim.metrics import case_metrics
 from flexsim.mode_aware import ModeAwareRule, mode_aware_options, mode_shaper
@@ -439,9 +440,19 @@ def _markdown(summary: dict[str, Any]) -> str:
 
 
 def pareto(ctx: Context) -> dict[str, Any]:
-    """Plan, run and measure every point (module doc); write ``<ctx.out>/pareto/``."""
-    t0 = time.perf_counter()
+    """Plan, run and measure every point (module doc); write ``<ctx.out>/pareto/``.
+
+    Raises:
+        OSError: a file could not be written (a full disk), naming it; what this run had
+            written in the folder is removed, and the folder's summary with it."""
     folder = ctx.folder("pareto")
+    summary = (folder / "summary.json", folder / "summary.md")
+    with undone_on_write_failure(folder, also=summary, say=ctx.say):
+        return _pareto(ctx, folder)
+
+
+def _pareto(ctx: Context, folder: Path) -> dict[str, Any]:
+    t0 = time.perf_counter()
     for f in clean_stale(folder):
         ctx.say(f"removed {f}, left by a run that was killed")
     (folder / "runs").mkdir(exist_ok=True)

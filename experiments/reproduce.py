@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale
+from flexsim.atomic import atomic_write_text, clean_stale, undone_on_write_failure
 from flexsim.experiments.common import Context
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES, run_experiment
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
@@ -326,9 +326,20 @@ def _drop_other_summary(ctx: Context, config: dict[str, Any]) -> None:
 
 def reproduce(ctx: Context) -> dict[str, Any]:
     """Plan the four cases, run figs. 5-17, write ``summary.json`` and ``summary.md`` in
-    ``ctx.out``; returns the summary."""
-    t0 = time.perf_counter()
+    ``ctx.out``; returns the summary.
+
+    Raises:
+        OSError: a file could not be written (a full disk), naming it; every file this run had
+            written in ``ctx.out`` is removed, and the folder's summary with them (it would
+            describe figures no longer there)."""
     ctx.out.mkdir(parents=True, exist_ok=True)
+    summary = (ctx.out / "summary.json", ctx.out / "summary.md")
+    with undone_on_write_failure(ctx.out, also=summary, say=ctx.say):
+        return _reproduce(ctx)
+
+
+def _reproduce(ctx: Context) -> dict[str, Any]:
+    t0 = time.perf_counter()
     for f in clean_stale(ctx.out):
         ctx.say(f"removed {f}, left by a run that was killed")
     config = {"quick": ctx.quick, "grid": ctx.grid, "params_digest": ctx.params.digest()}

@@ -1,7 +1,9 @@
 """Atomic file writes: write to a temporary file in the target folder, then rename; and the one
 conversion of results to JSON types.
 
-An interrupted run leaves either the old file or the new one, never half of one.
+An interrupted run leaves either the old file or the new one, never half of one. A command that
+writes many files into one folder keeps a :class:`WriteJournal` of them (:func:`journal`), so a
+write that fails half-way can remove what the command wrote.
 """
 
 from __future__ import annotations
@@ -10,19 +12,26 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 __all__ = [
+    "WriteJournal",
     "atomic_write",
     "atomic_write_text",
     "clean_stale",
+    "journal",
     "jsonable",
+    "note_written",
     "pid_alive",
     "temp_prefix",
+    "undone_on_write_failure",
 ]
 
 
@@ -48,6 +57,7 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, p)
+        note_written(p)
         _fsync_dir(p.parent)
     except OSError as e:  # a full disk, a read-only folder: say which file
         Path(tmp).unlink(missing_ok=True)
@@ -56,6 +66,71 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], obje
         Path(tmp).unlink(missing_ok=True)
         raise
     return p
+
+
+@dataclass
+class WriteJournal:
+    """The files a command wrote below ``root``, in the order written (each once)."""
+
+    root: Path
+    paths: list[Path] = field(default_factory=list)
+
+    def note(self, path: Path) -> None:
+        p = Path(os.path.abspath(path))
+        if p.is_relative_to(self.root) and p not in self.paths:
+            self.paths.append(p)
+
+    def remove(self) -> list[Path]:
+        """Remove every file written (those still there); returns them."""
+        gone = [p for p in self.paths if p.is_file()]
+        for p in gone:
+            p.unlink(missing_ok=True)
+        return gone
+
+
+#: the journals open in this context (innermost last): the writers are many leaf functions
+#: (figures, recordings, tables, run logs), and a context keeps a folder argument out of each
+_JOURNALS: ContextVar[tuple[WriteJournal, ...]] = ContextVar("flexsim_journals", default=())
+
+
+@contextmanager
+def journal(root: str | os.PathLike[str]) -> Iterator[WriteJournal]:
+    """Within the block, every file this process writes below ``root`` through
+    :func:`atomic_write` or a recording (:func:`note_written`) is noted in the journal yielded.
+    Files written in other processes (a worker pool's) are not."""
+    j = WriteJournal(Path(os.path.abspath(root)))
+    token = _JOURNALS.set((*_JOURNALS.get(), j))
+    try:
+        yield j
+    finally:
+        _JOURNALS.reset(token)
+
+
+@contextmanager
+def undone_on_write_failure(
+    root: str | os.PathLike[str],
+    *,
+    also: tuple[Path, ...] = (),
+    say: Callable[[str], object] = lambda _: None,
+) -> Iterator[WriteJournal]:
+    """A :func:`journal` of ``root`` whose files are removed, with ``also`` (a summary that
+    would describe them), when the block ends in an :class:`OSError` (a full disk); the error
+    goes on. Other exceptions (Ctrl-C) leave the files, each of them whole."""
+    with journal(root) as written:
+        try:
+            yield written
+        except OSError:
+            gone = written.remove()
+            for f in also:
+                f.unlink(missing_ok=True)
+            say(f"removed the {len(gone)} files this run had written in {root}")
+            raise
+
+
+def note_written(path: str | os.PathLike[str]) -> None:
+    """Note ``path`` (just written) in every open :func:`journal` it lies below."""
+    for j in _JOURNALS.get():
+        j.note(Path(path))
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -37,7 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from flexsim.atomic import temp_prefix
+from flexsim.atomic import note_written, temp_prefix
 from flexsim.kinematics import Kinematics
 from flexsim.mjcf import Robot
 from flexsim.params import RobotParams
@@ -229,6 +229,7 @@ def recording(
             ) from None
         if part is not None:
             os.replace(part, Path(path))  # type: ignore[arg-type]
+            note_written(Path(path))  # type: ignore[arg-type]
     finally:
         if part is not None:
             part.unlink(missing_ok=True)

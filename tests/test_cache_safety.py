@@ -259,3 +259,33 @@ def test_a_full_disk_names_the_file(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     with pytest.raises(OSError, match=r"cannot write .*summary.json: No space left on device"):
         atomic_write_text(tmp_path / "summary.json", "{}")
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_a_write_failure_undoes_the_journal_and_nothing_else(tmp_path: Path) -> None:
+    """What a block wrote below its folder goes when it ends in an OSError, with the summary
+    named; a file outside the folder, one written before and one of another writer stay; a
+    Ctrl-C keeps what was written (each file whole)."""
+    import errno
+
+    from flexsim.atomic import atomic_write_text, undone_on_write_failure
+
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere.txt"
+    (out / "sub").mkdir(parents=True)
+    (out / "before.txt").write_text("kept")
+    (out / "summary.md").write_text("old")
+    said: list[str] = []
+    with pytest.raises(OSError, match="No space"):
+        with undone_on_write_failure(out, also=(out / "summary.md",), say=said.append) as j:
+            atomic_write_text(out / "a.json", "{}")
+            atomic_write_text(out / "sub" / "b.json", "{}")
+            atomic_write_text(elsewhere, "x")
+            (out / "other.txt").write_text("not ours")
+            assert [p.name for p in j.paths] == ["a.json", "b.json"]
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert sorted(p.name for p in out.rglob("*") if p.is_file()) == ["before.txt", "other.txt"]
+    assert elsewhere.exists() and said == [f"removed the 2 files this run had written in {out}"]
+    with pytest.raises(KeyboardInterrupt):
+        with undone_on_write_failure(out):
+            atomic_write_text(out / "a.json", "{}")
+            raise KeyboardInterrupt
+    assert (out / "a.json").read_text() == "{}"

@@ -185,6 +185,39 @@ def test_interrupted_reproduce_leaves_complete_files_and_completes(
     assert (tmp_path / "fig10_pctom_acc_elastic" / "fig10_pctom_acc_elastic.pdf").exists()
 
 
+def test_a_write_failure_removes_what_reproduce_wrote(
+    quick: tuple[Context, dict[str, Any]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A full disk at fig09's PDF: exit with the error naming the file, and the folder holds
+    none of the figures, run logs or summaries this run wrote, nor the old summary that would
+    describe them; the user's own file stays."""
+    import errno
+
+    from flexsim.experiments import common
+
+    ctx = dataclasses.replace(quick[0], out=tmp_path)  # shares the plans and runs
+    (tmp_path / "notes.txt").write_text("mine")
+    for name in ("summary.json", "summary.md"):  # an earlier reproduce of this configuration
+        (tmp_path / name).write_text(json.dumps({"config": None}))
+    real = common.atomic_write
+
+    def full_at_fig09(path: Path, *a: object, **k: object) -> object:
+        if Path(path).name == "fig09_ptptom_acc_none.pdf":
+            raise OSError(errno.ENOSPC, f"cannot write {path}: No space left on device")
+        return real(path, *a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(rep, "MODULES", MODULES[2:6])  # fig07 ... fig10
+    monkeypatch.setattr(rep, "MODE_AWARE_MODULES", ())
+    monkeypatch.setattr(common, "atomic_write", full_at_fig09)
+    said: list[str] = []
+    monkeypatch.setattr(ctx, "say", said.append)
+    with pytest.raises(OSError, match=r"cannot write .*fig09_ptptom_acc_none\.pdf: No space"):
+        rep.reproduce(ctx)
+    left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+    assert left == ["notes.txt"], left
+    assert any(m.startswith("removed the ") and "files this run had written" in m for m in said)
+
+
 #: the with / without pairs of figs. 8-17 (and the mode-aware figures with their kind's pair)
 PAIRS = (
     ("fig08_ptptom_acc_elastic", "fig09_ptptom_acc_none", "fig08ma_ptptom_acc_mode_aware"),
