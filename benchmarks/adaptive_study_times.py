@@ -1,9 +1,10 @@
 """Benchmark: an adaptive mismatch study's motion times against plans with the payload known.
 
-For every row of an adaptive study's table (``flexsim mismatch --adaptive``, unshaped cases),
-the plan of its case solved on the nominal model with the sample's payload known (N from the
-study, from the plan cache or planned), and the adapted motion time against it: per case the
-95th percentiles of both, their ratio, and the per-sample ratio's median and maximum.
+For every row of an adaptive study's table (``flexsim mismatch --adaptive``), the plan of its
+case solved on the nominal model with the sample's payload known (N from the study, from the
+plan cache or planned; a mode-aware case by its rule at that payload,
+:func:`flexsim.mode_aware_family.rule_options`), and the adapted motion time against it: per
+case the 95th percentiles of both, their ratio, and the per-sample ratio's median and maximum.
 Run: ``python benchmarks/adaptive_study_times.py STUDY_FOLDER`` (the folder with table.csv and
 study.json).
 """
@@ -20,10 +21,24 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
+from flexsim.mode_aware_family import rule_options
 from flexsim.params import load_params
 from flexsim.planners.cases import CASES, cached_plan
 from flexsim.planners.problem import PlannerOptions
-from flexsim.reduced import build_reduced_model
+from flexsim.reduced import ReducedModel, build_reduced_model
+from flexsim.trajectory import Trajectory
+
+
+def known_plan(model: ReducedModel, case: str, payload: float, opts: PlannerOptions) -> Trajectory:
+    """The plan of ``case`` on ``model`` with ``payload`` known (cached)."""
+    if case in CASES:
+        return cached_plan(model.with_payload(payload), case, opts)[0]
+    kind = case.split("_")[0]
+    ma = mode_aware_options(model, kind, opts)
+    nominal = cached_plan(model, f"{kind}_elastic", ma, label=case)[0]
+    here, rule, _ = rule_options(model.with_payload(payload), nominal)
+    return cached_plan(here, f"{kind}_elastic", rule, label=f"{case}_known")[0]
 
 
 def main(folder: Path) -> dict[str, Any]:
@@ -36,10 +51,10 @@ def main(folder: Path) -> dict[str, Any]:
         rows = [r for r in csv.DictReader(f) if not r["error"]]
     opts = PlannerOptions(N=int(config["grid"]))
     out: dict[str, Any] = {}
-    for case in (c for c in config["cases"] if c in CASES):
+    for case in (c for c in config["cases"] if c in (*CASES, *MODE_AWARE_CASES)):
         got = [r for r in rows if r["case"] == case]
         adapted = np.array([float(r["t_e"]) for r in got])
-        plans = [cached_plan(model.with_payload(float(r["payload"])), case, opts)[0] for r in got]
+        plans = [known_plan(model, case, float(r["payload"]), opts) for r in got]
         known = np.array([p.duration for p in plans])
         bound = max(plans[0].meta["limits"]["Q_A"])  # the plans' |Q_A| bound [N m]
         ratio = adapted / known

@@ -12,12 +12,15 @@ duration against it; ``--margin-per-kg`` sets the elastic margin of the adapted 
 (``AdaptOptions.elastic_margin_per_kg``; 0: the same bounds as the plan with the payload known).
 With ``--optimal`` also the time-optimal re-plan for the identified payload, warm-started from
 the nominal plan (what the settle phase cannot hold). With ``--mode-aware`` the two mode-aware
-plans instead of the four cases: they are planned again for the identified payload in the run
-(replan_s is that re-plan; the run takes the new plan at the modelled latency, 0.25 s, and
-records how much later a real robot would start, late_s). Prints JSON: per run, and medians
-and maxima over the runs.
-Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware]
-[--known] [--margin-per-kg 0.03]``.
+plans instead of the four cases: planned again for the identified payload in the run from the
+motion's mode-aware plan family (:mod:`flexsim.mode_aware_family`; ``--solve``: solved in full
+instead, :func:`flexsim.adaptive.replan_mode_aware`); with ``--known`` against the plan solved
+in full with the payload known. The run takes the new plan at the modelled latency, 0.25 s, and
+records how much later a real robot would start (late_s). ``--hold S`` runs S seconds after
+the motion and reports the residual vibration (:func:`flexsim.metrics.residual_vibration`).
+Prints JSON: per run, and medians and maxima over the runs.
+Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware
+[--solve]] [--known] [--margin-per-kg 0.03] [--hold 0.6]``.
 """
 
 from __future__ import annotations
@@ -31,8 +34,9 @@ from datetime import date
 from typing import Any
 
 import flexsim.codegen as codegen
-from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter
+from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter, replan_mode_aware
 from flexsim.controllers.laws import make_controller
+from flexsim.metrics import residual_vibration
 from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import load_params
@@ -51,6 +55,8 @@ def main(
     mode_aware: bool = False,
     known: bool = False,
     margin_per_kg: float = AdaptOptions.elastic_margin_per_kg,
+    solve: bool = False,
+    hold: float = 0.0,
 ) -> dict[str, Any]:
     params = load_params()
     model = build_reduced_model(params)
@@ -63,7 +69,7 @@ def main(
 
     codegen.compile_seconds = counting  # type: ignore[assignment]
     runs = []
-    opts = SimOptions(settle=ADAPTIVE_SETTLE, hold=0.0, noise=SensorNoise(acc=noise_acc),
+    opts = SimOptions(settle=ADAPTIVE_SETTLE, hold=hold, noise=SensorNoise(acc=noise_acc),
                       record_qpos=False)  # fmt: skip
     cases = MODE_AWARE_CASES if mode_aware else CASES
     for case in cases:
@@ -74,7 +80,8 @@ def main(
         else:
             traj, _ = cached_plan(model, case, PlannerOptions(N=200))
         law = make_controller("ac", model)
-        adapt = AdaptOptions(elastic_margin_per_kg=margin_per_kg)
+        adapt = AdaptOptions(elastic_margin_per_kg=margin_per_kg,
+                             family_step=None if solve else AdaptOptions.family_step)  # fmt: skip
         t0 = time.perf_counter()
         adapter = PayloadAdapter(law, traj, adapt)  # the plan family: planned or from the cache
         family_s = time.perf_counter() - t0
@@ -103,10 +110,15 @@ def main(
                 "family_s": family_s,
                 **{k: a.get(k) for k in TIMES},
             }
-            if known and not mode_aware:
-                plan, _ = cached_plan(model.with_payload(m), case, PlannerOptions(N=200))
-                row.update(t_e_known=plan.duration, adapted_over_known=a["t_e_adapted"]
-                           / plan.duration)  # fmt: skip
+            if hold > 0:
+                row["residual_m_s2"] = residual_vibration(run)
+            if known:
+                if mode_aware:
+                    t_known = replan_mode_aware(model.with_payload(m), traj).duration
+                else:
+                    t_known = cached_plan(model.with_payload(m), case, PlannerOptions(N=200))[
+                        0].duration  # fmt: skip
+                row.update(t_e_known=t_known, adapted_over_known=a["t_e_adapted"] / t_known)
             if optimal and a.get("payload_identified_kg") is not None:
                 _, nominal = cached_plan(model, case, PlannerOptions(N=200), use_cache=False)
                 t0 = time.perf_counter()
@@ -127,7 +139,10 @@ def main(
         **{f"median_{k}": statistics.median(r[k] for r in runs if r[k] is not None) for k in TIMES},
         **{f"max_{k}": max(r[k] for r in runs if r[k] is not None) for k in TIMES},
     }
-    if known and not mode_aware:
+    if hold > 0:
+        res = [r["residual_m_s2"] for r in runs]
+        summary.update(median_residual_m_s2=statistics.median(res), max_residual_m_s2=max(res))
+    if known:
         ratios = [r["adapted_over_known"] for r in runs if not r["fell_back"]]
         summary.update(median_adapted_over_known=statistics.median(ratios),
                        max_adapted_over_known=max(ratios))  # fmt: skip
@@ -153,6 +168,8 @@ if __name__ == "__main__":
     ap.add_argument("--mode-aware", action="store_true", help="the two mode-aware plans")
     ap.add_argument("--known", action="store_true", help="against the plan with the payload known")
     ap.add_argument("--margin-per-kg", type=float, default=AdaptOptions.elastic_margin_per_kg)
+    ap.add_argument("--solve", action="store_true", help="mode-aware: solved in full, no family")
+    ap.add_argument("--hold", type=float, default=0.0, help="hold after the motion [s]")
     a = ap.parse_args()
     print(json.dumps(main(a.payloads, a.noise_acc, a.optimal, a.mode_aware, a.known,
-                          a.margin_per_kg), indent=1))  # fmt: skip
+                          a.margin_per_kg, a.solve, a.hold), indent=1))  # fmt: skip

@@ -38,6 +38,7 @@ from flexsim.files import read_json
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
 from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
+from flexsim.mode_aware_family import mode_aware_family
 from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import CASES, cached_case_trajectory
 from flexsim.planners.family import motion_family
@@ -315,7 +316,9 @@ def study_trajectories(
     config: StudyConfig, *, progress: Callable[[str], None] | None = None
 ) -> dict[str, Trajectory]:
     """The nominal plans of the study's cases (planned once, then from the cache); for an
-    adaptive study also the unshaped ones' plan families (:mod:`flexsim.planners.family`)."""
+    adaptive study also their plan families (:mod:`flexsim.planners.family`, the mode-aware
+    ones' :mod:`flexsim.mode_aware_family`), planned here once so every worker finds them in
+    the cache."""
     _, model = _nominal(config.params_path)
     opts = PlannerOptions(N=config.grid)
     out = {}
@@ -326,9 +329,11 @@ def study_trajectories(
             ma = mode_aware_options(model, kind, thin)
             out[c] = cached_case_trajectory(model, f"{kind}_elastic", ma, progress=progress,
                                             label=c)[0]  # fmt: skip
+            if config.adaptive:
+                mode_aware_family(model, out[c], progress=progress)
         else:
             out[c] = cached_case_trajectory(model, c, opts, progress=progress)[0]
-            if config.adaptive:  # planned here once, so every worker finds it in the cache
+            if config.adaptive:
                 motion_family(model, out[c], progress=progress)
     return out
 

@@ -11,9 +11,10 @@ into the settle phase, it
    at payloads around it, planned before the run (:mod:`flexsim.planners.family`; a
    warm-started re-solve takes seconds, see docs/adaptive.md), else by re-timing the nominal
    plan (:mod:`flexsim.planners.rescale`); a mode-aware plan, whose shaper re-timing would
-   detune, is planned again by the rule it was made with (its meta's ``origin``), at the
-   identified model's end-pose modes (:mod:`flexsim.mode_aware`), re-timed only if that
-   re-plan fails;
+   detune, is made by the rule it was made with (its meta's ``origin``), shaped at the
+   identified model's end-pose modes, from the motion's mode-aware plans at payloads around
+   it (:mod:`flexsim.mode_aware_family`), else solved in full (:func:`replan_mode_aware`),
+   re-timed only if both fail;
 3. re-arms the controller: the identified model's feed-forward (eqs. 15-16), its lumped masses
    for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
 
@@ -47,8 +48,9 @@ from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
+from flexsim.mode_aware_family import ModeAwareFamily, check_rule, mode_aware_family, rule_options
 from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
-from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
+from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 from flexsim.planners.rescale import Retimed, check_retimable, retime
 from flexsim.reduced import ReducedModel
 from flexsim.sim import Adaptation
@@ -133,12 +135,13 @@ class PayloadAdapter:
         trajectory: Trajectory,
         options: AdaptOptions | None = None,
         *,
-        family: PlanFamily | None = None,
+        family: PlanFamily | ModeAwareFamily | None = None,
         progress: Callable[[str], None] | None = None,
     ) -> None:
         """``family``: the motion's plans over the payload range (default: planned here, from
-        the plan cache where it has them, every ``options.family_step`` kg; a plan the family
-        cannot re-plan, or ``family_step`` None, gives none: the nominal plan is re-timed)."""
+        the plan cache where it has them, every ``options.family_step`` kg; mode-aware ones
+        for a mode-aware plan; a plan the family cannot re-plan, or ``family_step`` None, gives
+        none: the nominal plan is re-timed, a mode-aware one planned again in full)."""
         self.law = law
         self.trajectory = trajectory
         self.options = options or AdaptOptions()
@@ -153,15 +156,15 @@ class PayloadAdapter:
             check_replannable(trajectory)
         else:
             check_retimable(trajectory)
-            step = self.options.family_step
-            if family is None and step is None:
-                self.no_family = "no plan family asked for (family_step None)"
-            elif family is None and step is not None:
-                try:
-                    self.family = motion_family(law.model, trajectory, step=step,
-                                                progress=progress)  # fmt: skip
-                except ValueError as e:
-                    self.no_family = str(e)
+        step = self.options.family_step
+        if family is None and step is None:
+            self.no_family = "no plan family asked for (family_step None)"
+        elif family is None and step is not None:
+            make = mode_aware_family if self.replans else motion_family
+            try:
+                self.family = make(law.model, trajectory, step=step, progress=progress)
+            except ValueError as e:
+                self.no_family = str(e)
         law.model.static_torque(trajectory.q_A[:1])
         if trajectory.chain is not None:
             trajectory.chain.flat_output(trajectory.t[:1], law.model.kinematics)
@@ -191,7 +194,10 @@ class PayloadAdapter:
     ) -> Adaptation:
         nominal = self.law.model
         t0 = time.perf_counter()
-        if self.replans:
+        if self.replans and self.family is not None:
+            how = ("planned again by its mode-aware rule from the mode-aware plan family "
+                   "(flexsim.mode_aware_family)")  # fmt: skip
+        elif self.replans:
             how = "planned again by its mode-aware rule (flexsim.mode_aware)"
         elif self.family is not None:
             how = "planned again from the plan family (flexsim.planners.family)"
@@ -223,7 +229,11 @@ class PayloadAdapter:
         change = abs(min(est.mass, rated) - float(nominal.params.payload_mass))
         wanted = min(o.elastic_margin_max, o.elastic_margin_per_kg * change)
         new: Trajectory | None = None
-        if self.replans:
+        if self.family is not None:
+            plan = self._from_family(model, wanted, record)
+        if self.replans and plan is None:
+            if self.family is not None:
+                record["replan"] = "planned again by its mode-aware rule (the family gave none)"
             for margin in dict.fromkeys((wanted, 0.0)):
                 try:
                     new = replan_mode_aware(model, self.trajectory, elastic_margin=margin)
@@ -231,8 +241,6 @@ class PayloadAdapter:
                     break
                 except (InfeasibleProblemError, PlanningError, ValueError) as e:
                     record["reason"] = f"re-plan failed: {e}"
-        if new is None and self.family is not None:
-            plan = self._from_family(model, wanted, record)
         for margin in dict.fromkeys((wanted, 0.0)) if new is None and plan is None else ():
             try:
                 plan = retime(model, self.trajectory, max_stretch=o.max_stretch,
@@ -316,55 +324,25 @@ class PayloadAdapter:
 
 def check_replannable(trajectory: Trajectory) -> None:
     """Raise ValueError unless ``trajectory`` is a mode-aware plan :func:`replan_mode_aware`
-    can plan again (its meta records the rule: ``origin.mode_aware``)."""
-    origin = trajectory.meta.get("origin", {}).get("mode_aware")
-    if origin is None:
-        raise ValueError("a shaped plan can be adapted only when planned by the mode-aware rule "
-                         "(flexsim plan --mode-aware): its meta must hold origin.mode_aware; a "
-                         "shaper of your own would be detuned by re-timing")  # fmt: skip
-    if trajectory.meta.get("kind") == "pctom" and (
-        trajectory.chain is None or trajectory.chain.line is None
-    ):
-        raise ValueError("a mode-aware PCTOM plan is planned again along its line: the file "
-                         "must keep its chain (chain_line)")  # fmt: skip
+    can plan again (:func:`flexsim.mode_aware_family.check_rule`)."""
+    check_rule(trajectory)
 
 
 def replan_mode_aware(
     model: ReducedModel, trajectory: Trajectory, *, elastic_margin: float = 0.0
 ) -> Trajectory:
-    """The mode-aware plan of ``trajectory``'s motion planned again on ``model`` (an identified
-    one): the same rule (band, ramp, corner bound), grid and bounds, the elastic ones tightened by
-    ``elastic_margin``, the shaper and d2Q_A bound at ``model``'s end-pose modes.
+    """The mode-aware plan of ``trajectory``'s motion solved again on ``model`` (an identified
+    one) by its rule (:func:`flexsim.mode_aware_family.rule_options`).
 
     Raises:
         ValueError: a trajectory without its rule (:func:`check_replannable`).
         PlanningError, InfeasibleProblemError: the planner's."""
-    from flexsim.mode_aware import ModeAwareRule, mode_aware_options
     from flexsim.path import Path
     from flexsim.planners.pctom import plan_pctom
     from flexsim.planners.ptptom import plan_ptptom
 
-    check_replannable(trajectory)
-    meta = trajectory.meta
-    origin = meta["origin"]["mode_aware"]
-    limits = {k: np.asarray(v, dtype=float) for k, v in origin.get("limits", {}).items()}
-    for name in ("Q_A", "dQ_A"):
-        bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
-        limits[name] = bound * (1.0 - elastic_margin)
-    base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()},
-                          wall_tolerance=float(origin.get("wall_tolerance", 0.0)))  # fmt: skip
-    corner = origin.get("corner")
-    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]),
-                         None if corner is None else float(corner))  # fmt: skip
-    kin = model.kinematics
-    if meta["kind"] == "pctom":
-        assert trajectory.chain is not None and trajectory.chain.line is not None
-        a, b = trajectory.chain.line
-        here = model.with_path(a, b)
-        opts = mode_aware_options(here, "pctom", base, rule)
-        return plan_pctom(here, Path.line(a, b, kin), opts).trajectory
+    here, opts, line = rule_options(model, trajectory, elastic_margin=elastic_margin)
+    if trajectory.meta["kind"] == "pctom":
+        return plan_pctom(here, Path.line(line[0], line[1], here.kinematics), opts).trajectory
     q0, q1 = trajectory.q_A[0], trajectory.q_A[-1]
-    _, (a, b) = kin.fk(np.stack([q0, q1]))
-    here = model.with_path(a, b)
-    opts = mode_aware_options(here, "ptptom", base, rule)
     return plan_ptptom(here, opts, start_q=q0, end_q=q1).trajectory

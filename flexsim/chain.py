@@ -150,6 +150,11 @@ class PlanChain:
         x = self.spline.derivatives(np.asarray(t, dtype=float) - self.t0, side=side)
         if self.variable == "q_A":
             return x
+        return np.asarray(self.path(kinematics).joint_derivatives(x[:, :, 0]))
+
+    def path(self, kinematics: Any) -> Any:
+        """A sigma chain's line as a :class:`flexsim.path.Path` of ``kinematics`` (built once
+        per kinematics: building one compiles its chain rule)."""
         if kinematics is None:
             raise ValueError("a sigma chain (PCTOM) needs the kinematics to give q_A")
         kin_path = self._paths.get(id(kinematics))
@@ -159,5 +164,4 @@ class PlanChain:
             assert self.line is not None
             kin_path = (kinematics, Path.line(self.line[0], self.line[1], kinematics))
             self._paths[id(kinematics)] = kin_path
-        path = kin_path[1]
-        return np.asarray(path.joint_derivatives(x[:, :, 0]))
+        return kin_path[1]

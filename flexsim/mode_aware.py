@@ -96,16 +96,23 @@ class ModeAwareRule:
         if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
             raise ValueError(f"ramp_periods must be in (0, 10], got {self.ramp_periods!r}")
 
-    def settings(self, model: ReducedModel, dQ_A_bound: np.ndarray) -> tuple[np.ndarray, Shaper]:
-        """(ddQ_A bound per axis [N m/s^2], shaper) at the model's end-pose modes."""
-        modes = end_pose_modes(model)
+    def settings(
+        self,
+        model: ReducedModel,
+        dQ_A_bound: np.ndarray,
+        *,
+        modes: Sequence[tuple[float, float]] | None = None,
+    ) -> tuple[np.ndarray, Shaper]:
+        """(ddQ_A bound per axis [N m/s^2], shaper) at the model's end-pose modes, or at
+        ``modes`` ((frequency [Hz], damping ratio) each) where given."""
+        if modes is None:
+            modes = [(m.frequency_hz, m.damping_ratio) for m in end_pose_modes(model)]
         if not modes:
             raise ValueError("the closed loop has no lightly damped mode at the end pose: no "
                              "frequency to shape; give one with --shaper-freq")  # fmt: skip
-        f1 = min(m.frequency_hz for m in modes)
+        f1 = min(f for f, _ in modes)
         ddQ = np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods
-        shaper = make_shaper("si", [m.frequency_hz for m in modes],
-                             [m.damping_ratio for m in modes], band=self.band)  # fmt: skip
+        shaper = make_shaper("si", [f for f, _ in modes], [z for _, z in modes], band=self.band)
         return ddQ, shaper
 
 
@@ -145,17 +152,20 @@ def mode_aware_options(
     kind: str,
     base: PlannerOptions | None = None,
     rule: ModeAwareRule | None = None,
+    *,
+    modes: Sequence[tuple[float, float]] | None = None,
 ) -> PlannerOptions:
     """``base`` (default options) with the elastic bounds, and the d2Q_A bound and shaper of
-    ``rule`` at the end-pose modes, for problem ``kind`` ("pctom" or "ptptom"; the rule is
-    the same for both), and the rule's corner bound (``sigma_corner``, at ``base``'s wall
-    tolerance). A d2Q_A or corner bound in ``base.limits`` is kept."""
+    ``rule`` at the end-pose modes (or ``modes``, :meth:`ModeAwareRule.settings`), for problem
+    ``kind`` ("pctom" or "ptptom"; the rule is the same for both), and the rule's corner bound
+    (``sigma_corner``, at ``base``'s wall tolerance). A d2Q_A or corner bound in
+    ``base.limits`` is kept."""
     if kind not in PROBLEMS:
         raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(PROBLEMS)}")
     base = base or PlannerOptions()
     rule = rule or ModeAwareRule()
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
-    ddQ, shaper = rule.settings(model, dQ)
+    ddQ, shaper = rule.settings(model, dQ, modes=modes)
     limits: dict[str, Any] = {"ddQ_A": ddQ.tolist(), **base.limits}
     if rule.corner is not None and not {"sigma_corner", "M_corner"} & set(base.limits):
         limits["sigma_corner"] = rule.corner

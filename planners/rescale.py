@@ -14,7 +14,7 @@ time-optimal: for a heavier payload the re-timed plan is slower than a re-solve 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,8 +34,12 @@ FloatArray = NDArray[np.float64]
 
 #: every this many samples in the bisection (then refined on every sample)
 SEARCH_STRIDE = 4
-#: bisection steps: lambda to within 2e-6 of the smallest feasible one
-STEPS = 20
+#: re-samplings of the result at most, each stretched by what it still exceeds a bound by
+FINAL_ROUNDS = 3
+#: the first step of the bracket around lambda = 1 (relative; then doubled)
+BRACKET_STEP = 1e-3
+#: the bisection ends with lambda within this (relative) of the smallest feasible one
+TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,7 @@ def retime(
     elastic_margin: float = 0.0,
     allow_shaped: bool = False,
     allowed_pct: Mapping[str, float] | None = None,
+    retimed: Callable[[float], Trajectory] | None = None,
 ) -> Retimed:
     """The fastest re-timing of a planned ``trajectory`` that meets the bounds it was planned
     with (its ``meta``: ``limits``, ``elastic_limits``) on ``model`` (the identified one):
@@ -129,6 +134,8 @@ def retime(
     solved plan).
     ``elastic_margin``: the elastic bounds (Q_A, dQ_A) tightened by this fraction, for a model
     known less well than the nominal one.
+    ``retimed``: the trajectory re-timed by a lambda, sampled on the control cycle (default
+    :func:`retimed_trajectory`: from the plan's chain, or its samples re-timed).
 
     Raises:
         ValueError: a trajectory without its plan's bounds, or a shaped (mode-aware) plan.
@@ -186,15 +193,31 @@ def retime(
             f"no re-timing up to {max_stretch:g}x the plan's {trajectory.duration:.4g} s meets "
             f"the bounds with payload {model.params.payload_mass:g} kg ({bad})"
         )
-    if holds(lo):
-        hi = lo
+    # a plan for a neighbouring model needs a stretch near 1: bracket it from there
+    # (doubling steps), then bisect
+    step = BRACKET_STEP
+    if holds(1.0):
+        hi = 1.0
+        while hi > lo:
+            below = max(hi / (1.0 + step), lo)
+            if not holds(below):
+                lo = below
+                break
+            hi, step = below, 2.0 * step
     else:
-        for _ in range(STEPS):
-            mid = math.sqrt(lo * hi)
-            if not holds(mid):
-                lo = mid
-            else:
-                hi = mid
+        lo = 1.0
+        while True:
+            above = min(lo * (1.0 + step), hi)
+            if above >= hi or holds(above):
+                hi = above
+                break
+            lo, step = above, 2.0 * step
+    while hi / lo - 1.0 > TOLERANCE:
+        mid = math.sqrt(lo * hi)
+        if not holds(mid):
+            lo = mid
+        else:
+            hi = mid
     # the search saw every SEARCH_STRIDE-th sample: where a peak fell between them, go up to
     # the smallest stretch that holds on every sample (doubling steps, then bisection)
     if hi < max_stretch and not holds(hi, 1):
@@ -204,13 +227,21 @@ def retime(
             if hi >= max_stretch or holds(hi, 1):
                 break
             lo, step = hi, 2.0 * step
-        for _ in range(8):
+        while hi / lo - 1.0 > TOLERANCE:
             mid = math.sqrt(lo * hi)
             if not holds(mid, 1):
                 lo = mid
             else:
                 hi = mid
     lam = hi
-    traj = retimed_trajectory(model, trajectory, lam)
-    final = dense_check(model, traj.z, names, limits)
+    # the trajectory's own samples (the control cycle) fall elsewhere than the scaled ones the
+    # search saw: where a peak between those exceeds a bound, stretch by the excess (the
+    # dynamic part of a bound shrinks at least as fast as 1 / lambda)
+    for _ in range(FINAL_ROUNDS):
+        traj = retimed_trajectory(model, trajectory, lam) if retimed is None else retimed(lam)
+        final = dense_check(model, traj.z, names, limits)
+        over = max(final[n] - allowed[n] for n in names)
+        if over <= 0.0 or lam >= max_stretch:
+            break
+        lam = min(lam * (1.0 + over / 100.0), max_stretch)
     return Retimed(traj, lam, max(final.values()), names, lifted, limits)

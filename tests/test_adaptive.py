@@ -283,9 +283,9 @@ def test_a_mode_aware_plan_is_planned_again_for_the_identified_payload(
     assert max(worst.values()) < 0.5  # % over a bound, on the dense samples
     law = make_controller("ac", model)
     robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=2.0))
+    solved = PayloadAdapter(law, nominal, AdaptOptions(family_step=None))  # in full
     run = simulate(MjcfPlant(robot, record_qpos=False), law, nominal,
-                   SimOptions(settle=0.6, hold=0.6, record_qpos=False),
-                   adapter=PayloadAdapter(law, nominal))  # fmt: skip
+                   SimOptions(settle=0.6, hold=0.6, record_qpos=False), adapter=solved)  # fmt: skip
     rec = run.meta["adaptation"]
     assert not rec["fell_back"] and rec["replan"].startswith("planned again")
     assert run.duration == pytest.approx(rec["t_e_replanned"])
