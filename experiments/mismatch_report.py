@@ -190,7 +190,7 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         f"{config.grid}, nominal; the MJCF robot perturbed per sample"
         + (
             "; every run adaptive (payload identified in the settle phase, the motion planned "
-            "again for it from its plans every 0.5 kg, a mode-aware one by its rule; elastic "
+            "again for it from its plans every 0.5 kg, a mode-aware one from its rule's; elastic "
             f"margin {config.adapt_margin_per_kg:g} per kg of payload change)."
             if config.adaptive
             else "."
