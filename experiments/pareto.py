@@ -175,6 +175,7 @@ def _polynomial(ctx: Context, factors: tuple[float, ...]) -> Iterator[_Point]:
         lambda T: PathPolynomial(ctx.path, T).flat_output(np.linspace(0, T, 801)),
         names,
         plan_limits(ctx.model, PlannerOptions()),
+        rtol=1e-10,  # a point of the front, not a solver's starting guess
     )
     for f in factors:
         yield _Point(

@@ -8,6 +8,7 @@ samples (:func:`dense_check`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -98,8 +99,11 @@ def minimal_polynomial_duration(
     *,
     lo: float = 0.05,
     hi: float = 30.0,
+    rtol: float = 1e-3,
 ) -> float:
-    """Shortest duration T for which a polynomial reference meets every bound (bisection)."""
+    """Shortest duration T for which a polynomial reference meets every bound, to within
+    ``rtol`` (relative; bisection in log T). It starts a plan's solve: IPOPT finds the
+    duration itself, so the guess needs no more."""
 
     def worst(T: float) -> float:
         return max(dense_check(model, z_of_T(T), names, limits).values())
@@ -113,8 +117,8 @@ def minimal_polynomial_duration(
                 if v > 0
             )
         )
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
+    while hi / lo - 1.0 > rtol:
+        mid = math.sqrt(lo * hi)
         if worst(mid) > 0:
             lo = mid
         else:
