@@ -28,7 +28,7 @@ from flexsim.reduced import build_reduced_model
 
 
 def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, object]:
-    """PCTOM as a straightforward Opti problem (what the issue's trial measured): MX, exact
+    """PCTOM as a straightforward Opti problem (without this project's layout): MX, exact
     Hessian, MUMPS, nothing scaled, the bounds written out at every node and mid-point."""
     lim = model.params.limits
     flat = model.parametric["flat"]
@@ -109,7 +109,7 @@ def main(grids: list[int]) -> list[dict[str, object]]:
     model = build_reduced_model(params)
     for N in grids:
         if N > 50:
-            continue  # the issue's trial: 59-196 s at N = 200
+            continue  # 59-196 s at N = 200 (2026-12-13)
         for elastic in (True, False):
             t0 = time.perf_counter()
             row = naive_pctom(model, path, N, elastic)

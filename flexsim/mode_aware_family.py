@@ -264,6 +264,12 @@ def mode_aware_family(
         raise ValueError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
     check_rule(trajectory)
     kind = trajectory.meta["kind"]
+    if kind == "ptptom":  # the family plans between the IK of the end points, as the case does
+        kin = model.kinematics
+        q = trajectory.q_A[[0, -1]]
+        if not np.allclose(kin.ik(np.asarray(kin.fk(q)[1])), q, atol=1e-8):
+            raise ValueError("a PTPTOM plan family re-plans between the IK of the plan's end "
+                             "points; this plan's joint angles are another IK branch")  # fmt: skip
     rated = float(model.params.payload_max_mass)
     payloads = np.linspace(0.0, rated, int(np.ceil(rated / step - 1e-9)) + 1)
     say = progress or (lambda msg: None)

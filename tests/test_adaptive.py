@@ -1,4 +1,4 @@
-"""Payload identification, re-timing and the adaptive run (issue: adaptive payload)."""
+"""Payload identification, re-timing and the adaptive run."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """A damaged, unsafe or unwritable cache never crashes a run or runs code another user wrote:
-entries are checked before use and rebuilt (issue: corrupt caches, who may run code)."""
+entries are checked before use and rebuilt."""
 
 from __future__ import annotations
 

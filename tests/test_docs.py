@@ -52,7 +52,9 @@ def test_readme_python_example_runs(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     t_e, residual = (float(v) for v in r.stdout.split())
-    assert 0.3 < t_e < 2.0 and residual >= 0.0
+    # measured 0.752 s and 1.40 m/s^2 (N = 30, 2026-12-18): the elastic plan still rings at
+    # the stop, within the band of the paper's line (1.32 m/s^2 at N = 200, README table)
+    assert 0.3 < t_e < 2.0 and 0.5 < residual < 3.0, (t_e, residual)
 
 
 def test_planners_python_example_runs(tmp_path: Path) -> None:

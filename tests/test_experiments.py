@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -24,11 +23,13 @@ def _files(ctx: Context, name: str) -> dict[str, object]:
 
 
 def test_fig05_sim_vs_meas(ctx: Context) -> None:
-    """Measured normalised RMS differences 1.3 / 7.1 / 2.1 % (x, y, z)."""
+    """The reduced model ("sim") against the MJCF robot ("meas") under PD: normalised RMS
+    differences of the TCP accelerations measured 0.80 / 2.86 / 0.49 % (x, y, z; 2026-12-18)."""
     run_experiment("fig05", ctx)
     s = _files(ctx, "fig05_model_verification")
     d = s["nrms_a2_difference"]
-    assert isinstance(d, dict) and all(0 < v < 0.15 for v in d.values())
+    assert isinstance(d, dict) and set(d) == {"x", "y", "z"}
+    assert 0 < d["x"] < 0.015 and 0 < d["y"] < 0.04 and 0 < d["z"] < 0.01, d
 
 
 def test_fig06_pd_vs_ac(ctx: Context) -> None:
@@ -44,8 +45,13 @@ def test_unknown_experiment(ctx: Context) -> None:
         run_experiment("fig99", ctx)
 
 
-def test_results_folder_written_atomically(ctx: Context, tmp_path: Path) -> None:
-    assert not list(ctx.out.rglob(".*.tmp"))
+def test_results_folder_written_atomically(ctx: Context) -> None:
+    """A figure's folder holds its files and no temporary one (atomic writes rename theirs)."""
+    if not (ctx.out / "fig06_control" / "summary.json").exists():  # run alone
+        run_experiment("fig06", ctx)
+    files = [p for p in ctx.out.rglob("*") if p.is_file()]
+    assert {p.name for p in files} >= {"fig06_control.png", "fig06_control.rrd", "summary.json"}
+    assert not [p for p in files if p.name.startswith(".")], files
 
 
 def test_figure_canvas_names_a_title_cut_at_the_edges() -> None:

@@ -137,7 +137,7 @@ def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path
 
 
 def test_mode_aware_cases_run_in_a_study(tmp_path: Path) -> None:
-    """The mode-aware plans are cases of a study like the paper's four (issue: composition):
+    """The mode-aware plans are cases of a study like the paper's four:
     planned once by their rule on the nominal model, run on each perturbed robot."""
     cfg = StudyConfig(samples=1, seed=3, cases=("pctom_mode_aware",), grid=30)
     rows = read_rows(run_study(cfg, tmp_path, workers=1))

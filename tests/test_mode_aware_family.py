@@ -132,3 +132,9 @@ def test_what_the_family_cannot_plan_is_refused(model: ReducedModel, nominal: Tr
         mode_aware_family(model, Trajectory(**nominal.arrays(), meta=nominal.meta))
     with pytest.raises(ValueError, match="increasing payloads"):
         ModeAwareFamily(np.array([1.0, 0.0]), (nominal, nominal))
+    # a PTPTOM plan whose joint angles are not the IK the family plans between (2 pi apart)
+    arrays = nominal.arrays()
+    arrays["q_A"] = arrays["q_A"] + np.array([2 * np.pi, 0.0, 0.0])
+    turned = Trajectory(**arrays, meta={**nominal.meta, "kind": "ptptom"}, chain=nominal.chain)
+    with pytest.raises(ValueError, match="another IK branch"):
+        mode_aware_family(model, turned)

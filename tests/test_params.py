@@ -33,7 +33,7 @@ def test_derived_section_values(params: RobotParams) -> None:
     b, bi = 0.030, 0.027
     assert t.area == pytest.approx(b**2 - bi**2)
     assert t.second_moment == pytest.approx((b**4 - bi**4) / 12)
-    # the figure: W = 1.55 cm^3, and 185 Nm / W is almost exactly sigma_max
+    # W = 1.55 cm^3, and 185 Nm / W is almost exactly sigma_max
     assert t.section_modulus * 1e6 == pytest.approx(1.55, abs=0.005)
     assert t.sigma_max == pytest.approx(270e6 / 2.2)
     assert 185.0 / t.section_modulus == pytest.approx(t.sigma_max, rel=0.03)

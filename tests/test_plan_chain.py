@@ -1,5 +1,5 @@
 """The planner's chain in the trajectory file: exact between samples and at both sides of a knot
-(issue: Q_M jumps at the knots t_e k / N, which sampled files cannot show)."""
+(Q_M jumps at the knots t_e k / N, which sampled files cannot show)."""
 
 from __future__ import annotations
 

@@ -382,7 +382,7 @@ def test_regularization_costs_little_time_and_bounds_chattering(
 ) -> None:
     ref = fast_plans["pctom_elastic"]  # default regularization
     bare = plan_pctom(model, line, PlannerOptions(N=N_FAST, regularization=0.0))
-    assert abs(ref.t_e - bare.t_e) / bare.t_e < 1e-3  # the bound: < 0.1 % of t_e
+    assert abs(ref.t_e - bare.t_e) / bare.t_e < 1e-3  # < 0.1 % of t_e
     ch = chattering(model, ref)
     assert ch["active_intervals"] > N_FAST // 2  # the elastic bounds shape most of the motion
     # a chattering control flips the sign of its variation at nearly every interval

@@ -11,7 +11,7 @@ from flexsim.params import ParameterError, RobotParams
 from flexsim.sampling import Perturbation, apply_sample, latin_hypercube, load_spec
 
 
-def test_default_spec_is_the_issue_list() -> None:
+def test_default_spec_lists_the_seven_parameters_and_their_ranges() -> None:
     spec = {p.name: p for p in load_spec()}
     assert set(spec) == {"payload", "gear_stiffness", "wall_thickness", "beam_damping",
                          "gear_damping", "rotor_inertia", "sensor_delay"}  # fmt: skip

@@ -1,5 +1,5 @@
 """A mismatch study cannot mix results, refuses specs that cannot work, survives a dead worker,
-and runs on a TLS Dask cluster (issue: studies that cannot mix, who may run code)."""
+and runs on a TLS Dask cluster."""
 
 from __future__ import annotations
 
