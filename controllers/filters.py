@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
+
 __all__ = ["DiscreteFilter", "derivative_filter"]
 
 FloatArray = NDArray[np.float64]
@@ -89,11 +91,11 @@ def derivative_filter(dt: float, cutoff_hz: float = 40.0, order: int = 2) -> Dis
 
     nyquist = 0.5 / dt
     if not 0 < cutoff_hz < nyquist:
-        raise ValueError(
+        raise InputError(
             f"cutoff_hz must be in (0, {nyquist:g}) Hz for dt = {dt:g} s, got {cutoff_hz}"
         )
     if order < 1:
-        raise ValueError(f"order must be >= 1, got {order}")
+        raise InputError(f"order must be >= 1, got {order}")
     fs = 1.0 / dt
     wc = 2 * fs * np.tan(np.pi * cutoff_hz / fs)  # pre-warped so the cutoff lands at f_c
     b_lp, a_lp = scipy.signal.butter(order, wc, analog=True)

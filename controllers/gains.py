@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
 from flexsim.reduced import ReducedModel
 
 __all__ = ["Gains", "axis_damping", "design_gains"]
@@ -47,7 +48,7 @@ class Gains:
         for name in ("K_PM", "K_DM", "K_PQ", "K_DQ"):
             v = np.asarray(getattr(self, name), dtype=float)
             if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-                raise ValueError(f"gain {name} must be 3 finite values >= 0, got {v.tolist()}")
+                raise InputError(f"gain {name} must be 3 finite values >= 0, got {v.tolist()}")
 
     def vector(self) -> FloatArray:
         """The gains of eq. (17), the first part of the :data:`flexsim.loop_interface.GAINS`
@@ -103,7 +104,7 @@ def design_gains(
         K_PQ: joint-torque gain (>= 0).
     """
     if bandwidth_ratio <= 0 or damping <= 0 or K_PQ < 0:
-        raise ValueError(
+        raise InputError(
             f"bandwidth_ratio and damping must be > 0 and K_PQ >= 0, got {bandwidth_ratio}, "
             f"{damping}, {K_PQ}"
         )

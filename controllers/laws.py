@@ -45,6 +45,7 @@ from flexsim.controllers.estimator import (
 )
 from flexsim.controllers.filters import DiscreteFilter, derivative_filter
 from flexsim.controllers.gains import Gains, design_gains
+from flexsim.errors import InputError
 from flexsim.loop_interface import CONTROL_LOG, GAINS, MEASUREMENT, REFERENCE
 from flexsim.reduced import ReducedModel
 
@@ -82,9 +83,9 @@ class ControlLaw:
 
     def __post_init__(self) -> None:
         if self.name not in CONTROLLERS:
-            raise ValueError(f"unknown controller {self.name!r}; valid: {', '.join(CONTROLLERS)}")
+            raise InputError(f"unknown controller {self.name!r}; valid: {', '.join(CONTROLLERS)}")
         if self.torque_reference not in TORQUE_REFERENCES:
-            raise ValueError(
+            raise InputError(
                 f"torque_reference must be one of {TORQUE_REFERENCES}, got "
                 f"{self.torque_reference!r}"
             )
@@ -245,7 +246,7 @@ def make_controller(
         ValueError: for an unknown name (lists the valid ones).
     """
     if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+        raise InputError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
     g = gains or design_gains(model)
     if name == "pd":
         g = g.without_torque_feedback()

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
 from flexsim.reduced import COULOMB_SMOOTHING, ReducedModel
 
 __all__ = [
@@ -59,7 +60,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-class IdentificationError(ValueError):
+class IdentificationError(InputError):
     """The data cannot identify the payload (too short a window, a saturated drive, no fit)."""
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
+from flexsim.errors import InputError
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
 from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
@@ -85,7 +86,7 @@ METRICS = (
 ADAPTIVE_COLUMNS = ("payload_identified_kg", "stretch", "fell_back")
 
 
-class StudyMismatchError(ValueError):
+class StudyMismatchError(InputError):
     """The output folder holds a different study (other spec, seed, samples or cases)."""
 
 
@@ -112,27 +113,27 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if self.adaptive and self.settle < ADAPTIVE_SETTLE:
-            raise ValueError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
+            raise InputError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
                              f"re-plan, re-arm, blend in), got {self.settle} s")  # fmt: skip
         if not (isinstance(self.wall_tolerance, float | int) and 0 <= self.wall_tolerance < 1):
-            raise ValueError(f"wall_tolerance must be a fraction in [0, 1), got "
+            raise InputError(f"wall_tolerance must be a fraction in [0, 1), got "
                              f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
         if self.wall_tolerance and not set(self.cases) & set(MODE_AWARE_CASES):
-            raise ValueError(f"wall_tolerance {self.wall_tolerance:g} is the wall the mode-aware "
+            raise InputError(f"wall_tolerance {self.wall_tolerance:g} is the wall the mode-aware "
                              f"plans' corner bound holds for; the cases {list(self.cases)} have "
                              f"none (add {' or '.join(MODE_AWARE_CASES)})")  # fmt: skip
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
-            raise ValueError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
+            raise InputError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
-            raise ValueError(f"seed must be an integer in [0, 2^63), got {self.seed}")
+            raise InputError(f"seed must be an integer in [0, 2^63), got {self.seed}")
         if not self.cases:
-            raise ValueError(f"no cases given; valid: {', '.join(STUDY_CASES)}")
+            raise InputError(f"no cases given; valid: {', '.join(STUDY_CASES)}")
         bad = [c for c in self.cases if c not in STUDY_CASES]
         if bad:
-            raise ValueError(f"unknown case(s) {bad}; valid: {', '.join(STUDY_CASES)}")
+            raise InputError(f"unknown case(s) {bad}; valid: {', '.join(STUDY_CASES)}")
         twice = sorted({c for c in self.cases if self.cases.count(c) > 1})
         if twice:
-            raise ValueError(f"case(s) {twice} given more than once")
+            raise InputError(f"case(s) {twice} given more than once")
         reserved = RESERVED_COLUMNS & {p.name for p in self.spec}
         if reserved:
             raise ParameterError(f"mismatch spec: parameter name(s) {sorted(reserved)} are columns "
@@ -359,7 +360,7 @@ def run_study(
     """
     say = progress or (lambda m: None)
     if workers is not None and (isinstance(workers, bool) or not 1 <= workers <= MAX_WORKERS):
-        raise ValueError(f"workers must be 1 ... {MAX_WORKERS}, got {workers}")
+        raise InputError(f"workers must be 1 ... {MAX_WORKERS}, got {workers}")
     if scheduler is not None:
         check_scheduler(scheduler, security, say)
     folder.mkdir(parents=True, exist_ok=True)

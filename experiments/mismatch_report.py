@@ -19,6 +19,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from flexsim.atomic import atomic_write_text
+from flexsim.errors import InputError
 from flexsim.experiments.common import figure_layout, save_figure, write_summary
 from flexsim.experiments.mismatch import METRICS, SampleTask, StudyConfig, run_case
 from flexsim.experiments.study_table import read_rows
@@ -279,7 +280,7 @@ def compare_studies(folders: Sequence[Path]) -> dict[str, Any]:
             out[study_label(summ["config"])] = entry
         except (KeyError, TypeError, AttributeError, ValueError) as e:
             why = f"{type(e).__name__}: {e}"
-            raise ValueError(f"{file} is not the summary of a flexsim mismatch study ({why}); "
+            raise InputError(f"{file} is not the summary of a flexsim mismatch study ({why}); "
                              "run the study again") from None  # fmt: skip
     return out
 

@@ -6,6 +6,7 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+from flexsim.errors import InputError
 from flexsim.experiments.common import Context
 
 __all__ = ["EXPERIMENTS", "MODE_AWARE_MODULES", "MODULES", "run_experiment"]
@@ -41,7 +42,7 @@ def _runner(name: str) -> Callable[[Context], dict[str, Any]]:
     every = MODULES + MODE_AWARE_MODULES
     long = {m.split("_")[0]: m for m in every}.get(name, name)
     if long not in every:
-        raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
+        raise InputError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
     mod = importlib.import_module(f"flexsim.experiments.{long}")
     run: Callable[[Context], dict[str, Any]] = mod.run
     return run

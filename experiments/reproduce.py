@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale, undone_on_write_failure
+from flexsim.errors import InputError
 from flexsim.experiments.common import Context
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES, run_experiment
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
@@ -377,7 +378,7 @@ def _reproduce(ctx: Context) -> dict[str, Any]:
     ids = {m: json.loads((ctx.out / m / "summary.json").read_text()).get("run_id") for m in modules}
     stale = [m for m, run_id in ids.items() if run_id != ctx.run_id]
     if stale:  # another process wrote into the folder meanwhile
-        raise ValueError(f"{ctx.out}: {', '.join(stale)} were written by another run while "
+        raise InputError(f"{ctx.out}: {', '.join(stale)} were written by another run while "
                            "this one ran; run again into a folder of its own")  # fmt: skip
     ctx.write_summary(ctx.out, summary)
     atomic_write_text(ctx.out / "summary.md", _markdown(summary))

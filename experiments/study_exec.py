@@ -25,6 +25,7 @@ from contextlib import contextmanager, suppress
 from typing import Any, Protocol
 
 from flexsim._exports import require
+from flexsim.errors import InputError
 
 __all__ = ["CONNECT_TIMEOUT_S", "Task", "check_connect_timeout", "check_scheduler", "execute"]
 
@@ -116,7 +117,7 @@ def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> 
 
     u = urllib.parse.urlparse(address)
     if u.scheme not in ("tcp", "tls"):
-        raise ValueError(
+        raise InputError(
             f"scheduler address {address!r} must be tcp://host:port or tls://host:port"
         )
     try:
@@ -124,10 +125,10 @@ def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> 
     except ValueError:
         port = -1
     if not u.hostname or port is None or not 0 < port < 65536:
-        raise ValueError(f"scheduler address {address!r} must be {u.scheme}://host:port with a "
+        raise InputError(f"scheduler address {address!r} must be {u.scheme}://host:port with a "
                          "host and a port in 1-65535")  # fmt: skip
     if u.scheme == "tls" and security is None:
-        raise ValueError(
+        raise InputError(
             f"a tls:// scheduler needs --tls-ca-file, --tls-cert and --tls-key ({address})"
         )
     if u.scheme == "tcp":
@@ -141,7 +142,7 @@ def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> 
 def check_connect_timeout(seconds: float) -> float:
     """``seconds`` if it is a finite time > 0, else ValueError naming it."""
     if not (math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"--connect-timeout must be a time > 0 s, got {seconds}")
+        raise InputError(f"--connect-timeout must be a time > 0 s, got {seconds}")
     return seconds
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from flexsim.atomic import atomic_write_text
+from flexsim.errors import InputError
 
 __all__ = ["StudyTableError", "append_rows", "finalize", "finalize_by", "read_rows"]
 
@@ -35,7 +36,7 @@ def _lines(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
     return buf.getvalue()
 
 
-class StudyTableError(ValueError):
+class StudyTableError(InputError):
     """A study table that is not this study's: another header, a row that does not parse."""
 
 

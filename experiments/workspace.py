@@ -31,6 +31,7 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale
 from flexsim.codegen import source_digest
+from flexsim.errors import InputError
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
 from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
@@ -97,7 +98,7 @@ COLUMNS = (
 MAX_MOTIONS = 10_000
 
 
-class WorkspaceMismatchError(ValueError):
+class WorkspaceMismatchError(InputError):
     """The output folder holds a different workspace study."""
 
 
@@ -118,14 +119,14 @@ class WorkspaceConfig:
 
     def __post_init__(self) -> None:
         if isinstance(self.motions, bool) or not 1 <= self.motions <= MAX_MOTIONS:
-            raise ValueError(f"motions must be 1 ... {MAX_MOTIONS}, got {self.motions!r}")
+            raise InputError(f"motions must be 1 ... {MAX_MOTIONS}, got {self.motions!r}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
-            raise ValueError(f"seed must be an integer in [0, 2^63), got {self.seed!r}")
+            raise InputError(f"seed must be an integer in [0, 2^63), got {self.seed!r}")
         PlannerOptions(N=self.grid)  # the grid's own check
         ModeAwareRule(self.band, self.ramp_periods)  # the rule's own check
         SimOptions(settle=self.settle, hold=self.hold)
         if self.hold < RESIDUAL_WINDOW:
-            raise ValueError(
+            raise InputError(
                 f"hold must be >= the residual window {RESIDUAL_WINDOW} s, got {self.hold}"
             )
 
@@ -306,7 +307,7 @@ def run_workspace(
         ValueError: bad ``workers``."""
     say = progress or (lambda m: None)
     if workers is not None and (isinstance(workers, bool) or not 1 <= workers <= 256):
-        raise ValueError(f"workers must be 1 ... 256, got {workers}")
+        raise InputError(f"workers must be 1 ... 256, got {workers}")
     if scheduler is not None:
         check_scheduler(scheduler, security, say)
     folder.mkdir(parents=True, exist_ok=True)

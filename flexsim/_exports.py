@@ -7,11 +7,9 @@ import importlib
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from flexsim.errors import MissingExtraError
+
 __all__ = ["MissingExtraError", "lazy_exports", "require"]
-
-
-class MissingExtraError(RuntimeError):
-    """A feature needs a package of an optional extra that is not installed."""
 
 
 def require(module: str, extra: str, what: str) -> Any:

@@ -48,6 +48,7 @@ from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
+from flexsim.errors import InputError
 from flexsim.mode_aware_family import ModeAwareFamily, check_rule, mode_aware_family, rule_options
 from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
 from flexsim.planners.problem import InfeasibleProblemError, PlanningError
@@ -99,18 +100,18 @@ class AdaptOptions:
         for k in ("window", "budget", "blend"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"adaptation {k} must be a finite time > 0 s, got {v}")
+                raise InputError(f"adaptation {k} must be a finite time > 0 s, got {v}")
         if self.latency is not None and not (math.isfinite(self.latency) and self.latency > 0):
-            raise ValueError(f"adaptation latency must be a finite time > 0 s, got {self.latency}")
+            raise InputError(f"adaptation latency must be a finite time > 0 s, got {self.latency}")
         if not (math.isfinite(self.max_stretch) and self.max_stretch >= 1):
-            raise ValueError(f"max_stretch must be >= 1, got {self.max_stretch}")
+            raise InputError(f"max_stretch must be >= 1, got {self.max_stretch}")
         if self.family_step is not None and not (
             math.isfinite(self.family_step) and self.family_step > 0
         ):
-            raise ValueError(f"adaptation family_step must be a finite mass > 0 kg or None, got "
+            raise InputError(f"adaptation family_step must be a finite mass > 0 kg or None, got "
                              f"{self.family_step}")  # fmt: skip
         if not (self.elastic_margin_per_kg >= 0 and 0 <= self.elastic_margin_max < 0.5):
-            raise ValueError(
+            raise InputError(
                 f"elastic margins must be >= 0 and < 0.5, got "
                 f"{self.elastic_margin_per_kg} /kg, {self.elastic_margin_max}"
             )

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
+
 __all__ = ["CHAIN_VARIABLES", "ChainSpline", "PlanChain", "chain_matrices"]
 
 FloatArray = NDArray[np.float64]
@@ -51,7 +53,7 @@ class ChainSpline:
     def __post_init__(self) -> None:
         n = self.u.shape[0]
         if self.nodes.shape[0] != n + 1 or self.nodes.shape[1] != 4:
-            raise ValueError(f"nodes must have shape ({n + 1}, 4, d), got {self.nodes.shape}")
+            raise InputError(f"nodes must have shape ({n + 1}, 4, d), got {self.nodes.shape}")
 
     @property
     def N(self) -> int:
@@ -72,7 +74,7 @@ class ChainSpline:
         At a knot the fourth derivative jumps: ``side="right"`` gives the interval starting
         there (the default), ``"left"`` the one ending there; x to x^(3) are continuous."""
         if side not in ("right", "left"):
-            raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+            raise InputError(f"side must be 'right' or 'left', got {side!r}")
         tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.T)
         # within 1e-9 of an interval of a knot counts as on it (knot times carry rounding)
         if side == "right":
@@ -127,14 +129,14 @@ class PlanChain:
 
     def __post_init__(self) -> None:
         if self.variable not in CHAIN_VARIABLES:
-            raise ValueError(f"chain variable must be one of {CHAIN_VARIABLES}, "
+            raise InputError(f"chain variable must be one of {CHAIN_VARIABLES}, "
                              f"got {self.variable!r}")  # fmt: skip
         d = self.spline.nodes.shape[2]
         if self.variable == "q_A" and d != 3:
-            raise ValueError(f"a q_A chain has 3 components, got {d}")
+            raise InputError(f"a q_A chain has 3 components, got {d}")
         line_shape = None if self.line is None else np.shape(self.line)
         if self.variable == "sigma" and (d != 1 or line_shape != (2, 3)):
-            raise ValueError(f"a sigma chain has 1 component and a line (2, 3), got {d} and "
+            raise InputError(f"a sigma chain has 1 component and a line (2, 3), got {d} and "
                              f"{line_shape}")  # fmt: skip
 
     @property
@@ -156,7 +158,7 @@ class PlanChain:
         """A sigma chain's line as a :class:`flexsim.path.Path` of ``kinematics`` (built once
         per kinematics: building one compiles its chain rule)."""
         if kinematics is None:
-            raise ValueError("a sigma chain (PCTOM) needs the kinematics to give q_A")
+            raise InputError("a sigma chain (PCTOM) needs the kinematics to give q_A")
         kin_path = self._paths.get(id(kinematics))
         if kin_path is None or kin_path[0] is not kinematics:
             from flexsim.path import Path

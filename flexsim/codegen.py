@@ -29,6 +29,7 @@ import numpy as np
 
 from flexsim.atomic import atomic_write_text, clean_stale, temp_prefix
 from flexsim.cache import cache_dir, discard, verify, write_checksum
+from flexsim.errors import InputError
 
 __all__ = [
     "BoundFunction",
@@ -72,7 +73,7 @@ def _forced_level() -> str | None:
     if not v:
         return None
     if v not in ("0", "1", "2"):
-        raise ValueError(f"{OPT_ENV} must be 0, 1 or 2 (gcc -O level), got {v!r}")
+        raise InputError(f"{OPT_ENV} must be 0, 1 or 2 (gcc -O level), got {v!r}")
     return f"-O{v}"
 
 
@@ -425,10 +426,10 @@ def compile_seconds(n_bytes: int, opt: str) -> float:
 def _check_columns(f: ca.Function) -> None:
     for i in range(f.n_in()):
         if f.size2_in(i) != 1:
-            raise ValueError(f"{f.name()}: input {i} must be a column vector")
+            raise InputError(f"{f.name()}: input {i} must be a column vector")
     for j in range(f.n_out()):
         if f.size2_out(j) != 1:
-            raise ValueError(f"{f.name()}: output {j} must be a column vector")
+            raise InputError(f"{f.name()}: output {j} must be a column vector")
 
 
 class MappedEvaluator:
@@ -447,13 +448,13 @@ class MappedEvaluator:
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
         f = self.f
         if len(inputs) != f.n_in():
-            raise ValueError(f"{f.name()} takes {f.n_in()} inputs, got {len(inputs)}")
+            raise InputError(f"{f.name()} takes {f.n_in()} inputs, got {len(inputs)}")
         n = inputs[0].shape[0]
         args = []
         for i, a in enumerate(inputs):
             arr = np.ascontiguousarray(a, dtype=float)
             if arr.shape != (n, f.size1_in(i)):
-                raise ValueError(
+                raise InputError(
                     f"{f.name()}: input {i} must have shape ({n}, {f.size1_in(i)}), got {arr.shape}"
                 )
             args.append(arr)
@@ -499,7 +500,7 @@ class BoundFunction:
             or array.shape != (self.f.size1_out(j),)
             or not (array.flags["C_CONTIGUOUS"])
         ):
-            raise ValueError(f"{self.f.name()}: output {j} needs a contiguous float64 array "
+            raise InputError(f"{self.f.name()}: output {j} needs a contiguous float64 array "
                              f"of shape ({self.f.size1_out(j)},), got {array.dtype} "
                              f"{array.shape}")  # fmt: skip
         self.outputs[j] = array

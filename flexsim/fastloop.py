@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.codegen import compile_library, generated_source
+from flexsim.errors import InputError
 from flexsim.loop_interface import CONTROL_LOG, MEASUREMENT, REFERENCE, SAMPLE, c_defines
 
 __all__ = ["CompiledCycles", "LoopInputs", "compiled_cycles"]
@@ -147,7 +148,7 @@ def _build_library(ctl: ca.Function) -> ctypes.CDLL | None:
     n_out = [ctl.size1_out(j) for j in range(ctl.n_out())]
     want_in, want_out = [MEASUREMENT.size, REFERENCE.size], [3, CONTROL_LOG.size]
     if len(n_in) != 4 or len(n_out) != 3 or n_in[:2] != want_in or n_out[:2] != want_out:
-        raise ValueError(
+        raise InputError(
             f"{ctl.name()}: not a controller step (y {want_in[0]}, r {want_in[1]}, gains, x_f) "
             f"-> (u_motor 3, log {want_out[1]}, x_f_next); got inputs {n_in}, outputs {n_out}"
         )
@@ -181,7 +182,7 @@ def _ptr(a: FloatArray | None, keep: list[Any], shape: tuple[int, ...] | None = 
     if a is None:
         return None
     if a.dtype != np.float64 or not a.flags["C_CONTIGUOUS"] or (shape and a.shape != shape):
-        raise ValueError(f"compiled loop: need a C-contiguous float64 array of shape {shape}, "
+        raise InputError(f"compiled loop: need a C-contiguous float64 array of shape {shape}, "
                          f"got {a.dtype} {a.shape}")  # fmt: skip
     keep.append(a)
     return int(a.ctypes.data)

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.errors import InputError
+
 __all__ = ["check_output_file", "read_json", "read_npz", "read_toml"]
 
 #: .npz members that hold text (a JSON string, a name); all others must be numeric
@@ -174,21 +176,21 @@ def check_output_file(
 
     p = Path(path)
     if p.suffix != suffix:
-        raise ValueError(f"{what} {p} must end in {suffix}")
+        raise InputError(f"{what} {p} must end in {suffix}")
     if p.is_dir():
-        raise ValueError(f"{what} {p} is a folder; give a file name ending in {suffix}")
+        raise InputError(f"{what} {p} is a folder; give a file name ending in {suffix}")
     target = p.resolve()
     for src in inputs:
         if Path(src).resolve() == target:
-            raise ValueError(f"{what} {p} is the command's input {src}: writing it would "
+            raise InputError(f"{what} {p} is the command's input {src}: writing it would "
                              "replace the input; give another file name")  # fmt: skip
     cache = cache_root().resolve()
     if target.is_relative_to(cache):
-        raise ValueError(f"{what} {p} is inside flexsim's cache ({cache}), whose files only "
+        raise InputError(f"{what} {p} is inside flexsim's cache ({cache}), whose files only "
                          "flexsim writes; give a file outside it")  # fmt: skip
     parent = p.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"{what} {p}: cannot write in {parent}")
+        raise InputError(f"{what} {p}: cannot write in {parent}")
     return p

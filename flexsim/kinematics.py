@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.codegen import MappedEvaluator
+from flexsim.errors import InputError
 from flexsim.params import RobotParams
 
 __all__ = ["Kinematics", "UnreachableError", "rot_neg_y", "rot_z"]
@@ -29,7 +30,7 @@ __all__ = ["Kinematics", "UnreachableError", "rot_neg_y", "rot_z"]
 FloatArray = NDArray[np.float64]
 
 
-class UnreachableError(ValueError):
+class UnreachableError(InputError):
     """A Cartesian point outside the arm's workspace (message: the point and the reach).
 
     ``index`` is the position of the first offending point in the checked array.
@@ -175,9 +176,9 @@ def _as_points(p: ArrayLike, what: str) -> FloatArray:
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"{what} must have shape (3,) or (n, 3), got {np.shape(p)}")
+        raise InputError(f"{what} must have shape (3,) or (n, 3), got {np.shape(p)}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{what} must be finite, got {np.asarray(p).tolist()}")
+        raise InputError(f"{what} must be finite, got {np.asarray(p).tolist()}")
     return a
 
 

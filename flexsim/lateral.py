@@ -42,6 +42,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams
 from flexsim.symbolic import time_derivatives
@@ -79,7 +80,7 @@ def tcp_compliance(
     (``"elbow"``), as CasADi expressions of the link angles q (module doc). ``payload``: (mass,
     offset along link 2's x), numbers or symbols."""
     if at not in ("tcp", "elbow"):
-        raise ValueError(f"at must be 'tcp' or 'elbow', got {at!r}")
+        raise InputError(f"at must be 'tcp' or 'elbow', got {at!r}")
     kin = Kinematics.from_params(params)
     t = params.tube
     EI = t.youngs_modulus * t.second_moment

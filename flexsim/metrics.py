@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.errors import InputError
 from flexsim.params import RobotParams
 from flexsim.runlog import RunLog
 
@@ -79,7 +80,7 @@ def _hold_window(run: RunLog, window: float) -> NDArray[np.bool_]:
     """Mask of the first ``window`` seconds after the motion; ValueError if the hold is shorter."""
     held = run.t[-1] - run.duration
     if not run.phase("hold").any() or held < window - 1e-9:
-        raise ValueError(
+        raise InputError(
             f"residual vibration needs a hold of >= {window} s after the motion; this run holds "
             f"{max(held, 0.0):.3f} s"
         )

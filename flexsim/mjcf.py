@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.atomic import atomic_write_text
+from flexsim.errors import InputError, SimulationUnstableError
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, Tube, models_dir, with_overrides
 
@@ -81,10 +82,6 @@ AXIS_Z = (0.0, 0.0, 1.0)  # out-of-plane bending / joint 1
 AXIS_X = (1.0, 0.0, 0.0)  # torsion
 
 
-class SimulationUnstableError(RuntimeError):
-    """The physics diverged: the message names the simulation time and the joint."""
-
-
 @dataclass(frozen=True)
 class MjcfOptions:
     """Build options of the MJCF robot.
@@ -115,11 +112,11 @@ class MjcfOptions:
 
     def __post_init__(self) -> None:
         if not isinstance(self.segments, int) or self.segments < 1:
-            raise ValueError(f"segments must be an integer >= 1, got {self.segments!r}")
+            raise InputError(f"segments must be an integer >= 1, got {self.segments!r}")
         if not np.isfinite(self.timestep) or self.timestep <= 0:
-            raise ValueError(f"timestep must be > 0 s, got {self.timestep!r}")
+            raise InputError(f"timestep must be > 0 s, got {self.timestep!r}")
         if self.integrator not in _INTEGRATORS:
-            raise ValueError(
+            raise InputError(
                 f"integrator must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}"
             )
 
@@ -170,7 +167,7 @@ def add_beam(
     ``root_joint`` (MjsJoint attributes) adds a joint to the root piece, e.g. the gear spring.
     """
     if segments < 1:
-        raise ValueError(f"segments must be >= 1, got {segments}")
+        raise InputError(f"segments must be >= 1, got {segments}")
     l_seg = length / segments
     k_bend = tube.youngs_modulus * tube.second_moment / l_seg * (1.0 - 0.25 / segments**2)
     k_twist = tube.shear_modulus * tube.torsion_constant / l_seg

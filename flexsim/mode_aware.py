@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from flexsim.controllers.laws import make_controller
+from flexsim.errors import InputError
 from flexsim.metrics import RESIDUAL_BAND_EDGE
 from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.modes import Mode, closed_loop_modes
@@ -89,12 +90,12 @@ class ModeAwareRule:
         if self.corner is not None and not (
             isinstance(self.corner, float | int) and 0 < self.corner < math.inf
         ):
-            raise ValueError(f"the corner bound must be a positive fraction of sigma_max or "
+            raise InputError(f"the corner bound must be a positive fraction of sigma_max or "
                              f"None, got {self.corner!r}")  # fmt: skip
         if not (isinstance(self.band, float | int) and 0 < self.band < 1):
-            raise ValueError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
+            raise InputError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
         if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
-            raise ValueError(f"ramp_periods must be in (0, 10], got {self.ramp_periods!r}")
+            raise InputError(f"ramp_periods must be in (0, 10], got {self.ramp_periods!r}")
 
     def settings(
         self,
@@ -108,7 +109,7 @@ class ModeAwareRule:
         if modes is None:
             modes = [(m.frequency_hz, m.damping_ratio) for m in end_pose_modes(model)]
         if not modes:
-            raise ValueError("the closed loop has no lightly damped mode at the end pose: no "
+            raise InputError("the closed loop has no lightly damped mode at the end pose: no "
                              "frequency to shape; give one with --shaper-freq")  # fmt: skip
         f1 = min(f for f, _ in modes)
         ddQ = np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods
@@ -142,7 +143,7 @@ def mode_shaper(model: ReducedModel, kind: str) -> Shaper:
     """The ``kind`` shaper at the end pose's lightly damped closed-loop modes."""
     modes = end_pose_modes(model)
     if not modes:
-        raise ValueError("the closed loop has no lightly damped mode at the end pose: no "
+        raise InputError("the closed loop has no lightly damped mode at the end pose: no "
                          "frequency to shape; give one with --shaper-freq")  # fmt: skip
     return make_shaper(kind, [m.frequency_hz for m in modes], [m.damping_ratio for m in modes])
 
@@ -161,7 +162,7 @@ def mode_aware_options(
     (``sigma_corner``, at ``base``'s wall tolerance). A d2Q_A or corner bound in
     ``base.limits`` is kept."""
     if kind not in PROBLEMS:
-        raise ValueError(f"unknown problem {kind!r}; valid: {', '.join(PROBLEMS)}")
+        raise InputError(f"unknown problem {kind!r}; valid: {', '.join(PROBLEMS)}")
     base = base or PlannerOptions()
     rule = rule or ModeAwareRule()
     dQ = np.asarray(base.limits.get("dQ_A", model.params.limits.dQ_A), dtype=float)
@@ -199,7 +200,7 @@ def frequency_band(
 
     nominal = light(p, None)
     if not nominal:
-        raise ValueError(f"no lightly damped closed-loop mode at q_A = {np.round(q_A, 4).tolist()}")
+        raise InputError(f"no lightly damped closed-loop mode at q_A = {np.round(q_A, 4).tolist()}")
     shifts: dict[str, float] = {}
     for par in spec:
         worst = 0.0

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline
+from flexsim.errors import InputError
 from flexsim.mode_aware import ModeAwareRule, mode_aware_options
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.cases import cached_plan
@@ -61,7 +62,7 @@ def check_rule(trajectory: Trajectory) -> None:
     that made it (``origin.mode_aware``) and keeps its chain."""
     origin = trajectory.meta.get("origin", {}).get("mode_aware")
     if not trajectory.meta.get("shaper") or origin is None:
-        raise ValueError("a shaped plan can be adapted only when planned by the mode-aware rule "
+        raise InputError("a shaped plan can be adapted only when planned by the mode-aware rule "
                          "(flexsim plan --mode-aware): its meta must hold origin.mode_aware; a "
                          "shaper of your own would be detuned by re-timing")  # fmt: skip
     if (
@@ -69,7 +70,7 @@ def check_rule(trajectory: Trajectory) -> None:
         or trajectory.chain is None
         or (trajectory.meta["kind"] == "pctom" and trajectory.chain.line is None)
     ):
-        raise ValueError("a mode-aware plan is planned again from its chain (a PCTOM plan along "
+        raise InputError("a mode-aware plan is planned again from its chain (a PCTOM plan along "
                          "its line): the file must keep its chain (and chain_line)")  # fmt: skip
 
 
@@ -158,7 +159,7 @@ class ModeAwareFamily:
     def __post_init__(self) -> None:
         m = np.asarray(self.payloads, dtype=float)
         if m.ndim != 1 or m.size < 1 or m.size != len(self.plans) or np.any(np.diff(m) <= 0):
-            raise ValueError(f"a plan family needs increasing payloads, one plan each; got "
+            raise InputError(f"a plan family needs increasing payloads, one plan each; got "
                              f"{m.tolist()} and {len(self.plans)} plans")  # fmt: skip
         for p in self.plans:
             check_rule(p)
@@ -261,14 +262,14 @@ def mode_aware_family(
     Raises:
         ValueError: a trajectory without its rule or chain, a step that is not > 0."""
     if not (np.isfinite(step) and step > 0):
-        raise ValueError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
+        raise InputError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
     check_rule(trajectory)
     kind = trajectory.meta["kind"]
     if kind == "ptptom":  # the family plans between the IK of the end points, as the case does
         kin = model.kinematics
         q = trajectory.q_A[[0, -1]]
         if not np.allclose(kin.ik(np.asarray(kin.fk(q)[1])), q, atol=1e-8):
-            raise ValueError("a PTPTOM plan family re-plans between the IK of the plan's end "
+            raise InputError("a PTPTOM plan family re-plans between the IK of the plan's end "
                              "points; this plan's joint angles are another IK branch")  # fmt: skip
     rated = float(model.params.payload_max_mass)
     payloads = np.linspace(0.0, rated, int(np.ceil(rated / step - 1e-9)) + 1)
@@ -286,5 +287,5 @@ def mode_aware_family(
         kept.append(float(m))
         plans.append(plan)
     if not plans:
-        raise ValueError("no payload of the mode-aware family could be planned on this motion")
+        raise InputError("no payload of the mode-aware family could be planned on this motion")
     return ModeAwareFamily(np.asarray(kept), tuple(plans))

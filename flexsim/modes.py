@@ -39,6 +39,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from flexsim.errors import InputError
 from flexsim.loop_interface import CONTROL_LOG, MEASUREMENT, Controller
 from flexsim.mjcf import Robot, single_factorization_model
 from flexsim.reduced import ReducedModel
@@ -184,7 +185,7 @@ def _cycle_transition(
     mujoco.mjd_transitionFD(m, d, 1e-6, True, A, B, C, D)
     n = round(cycle / m.opt.timestep)
     if n < 1 or abs(n * m.opt.timestep - cycle) > 1e-9:
-        raise ValueError(f"the timestep {m.opt.timestep:g} s must divide the cycle {cycle:g} s")
+        raise InputError(f"the timestep {m.opt.timestep:g} s must divide the cycle {cycle:g} s")
     Ac, Bc = np.eye(nx), np.zeros((nx, m.nu))
     for _ in range(n):
         Ac, Bc = A @ Ac, A @ Bc + B
@@ -298,7 +299,7 @@ def modes_along_path(
     out = []
     for s in sigmas:
         if not 0.0 <= s <= 1.0:
-            raise ValueError(f"sigma must be in [0, 1], got {s}")
+            raise InputError(f"sigma must be in [0, 1], got {s}")
         q = model.kinematics.ik(p.path.start + (p.path.end - p.path.start) * float(s))
         cl: tuple[Mode, ...] = ()
         if law is not None:

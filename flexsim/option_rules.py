@@ -14,6 +14,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from flexsim.errors import InputError
+
 __all__ = ["RULES", "OptionRule", "check_options"]
 
 Condition = str | tuple[str, Any]
@@ -101,7 +103,7 @@ def check_options(
         me = _spell(r.option, cli)
         if r.needs and not any(_holds(c, values) for c in r.needs):
             need = " or ".join(_spell(c, cli) for c in r.needs)
-            raise ValueError(f"{me} {values[r.option]} is {r.why}: give {need} too")
+            raise InputError(f"{me} {values[r.option]} is {r.why}: give {need} too")
         bad = [c for c in r.excludes if _holds(c, values)]
         if bad:
-            raise ValueError(f"{me} is {r.why}; it does not go with {_spell(bad[0], cli)}")
+            raise InputError(f"{me} is {r.why}; it does not go with {_spell(bad[0], cli)}")

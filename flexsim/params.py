@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.atomic import jsonable
+from flexsim.errors import InputError
 from flexsim.files import read_toml
 
 __all__ = [
@@ -49,7 +50,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-class ParameterError(ValueError):
+class ParameterError(InputError):
     """A parameter file or override is malformed; the message names the key and the value."""
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.codegen import MappedEvaluator, compile_function
+from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics, UnreachableError
 from flexsim.params import RobotParams
 from flexsim.symbolic import time_derivatives
@@ -55,9 +56,9 @@ class Path:
         """The straight line of eq. (32) from ``start`` to ``end``."""
         a, b = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
         if a.shape != (3,) or b.shape != (3,):
-            raise ValueError(f"line end points must be 3-vectors, got {a.tolist()}, {b.tolist()}")
+            raise InputError(f"line end points must be 3-vectors, got {a.tolist()}, {b.tolist()}")
         if np.linalg.norm(b - a) < 1e-9:
-            raise ValueError(f"line end points are equal: {a.tolist()}; a path needs length > 0")
+            raise InputError(f"line end points are equal: {a.tolist()}; a path needs length > 0")
         s = ca.SX.sym("sigma")
         path = cls(
             ca.Function("r", [s], [ca.DM(a) + (ca.DM(b) - ca.DM(a)) * s]),
@@ -111,7 +112,7 @@ class Path:
         """(sigma, ..., d4sigma, p) -> (q_A, ..., d4q_A): :attr:`joint_chain` for every member
         p of the path's family (eq. 24 through the IK); ValueError for a path without one."""
         if self.family is None:
-            raise ValueError(f"path '{self.name}' belongs to no family of paths")
+            raise InputError(f"path '{self.name}' belongs to no family of paths")
         s = [ca.SX.sym(f"s{k}") for k in range(5)]
         p = ca.SX.sym("p", self.family.size1_in(1))
         q = self.kinematics.ik_expr(self.family(s[0], p))
@@ -134,7 +135,7 @@ class Path:
         """
         sd = np.asarray(sigma_derivs, dtype=float)
         if sd.ndim != 2 or sd.shape[0] != 5:
-            raise ValueError(f"sigma_derivs must have shape (5, n), got {sd.shape}")
+            raise InputError(f"sigma_derivs must have shape (5, n), got {sd.shape}")
         self.kinematics.check_reachable(self.points(sd[0]), what="path point")
         if self._family_evaluator is not None and self.family_values is not None:
             p = np.broadcast_to(self.family_values, (sd.shape[1], len(self.family_values)))

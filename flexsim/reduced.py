@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.codegen import MappedEvaluator, cached_library, source_digest
+from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, with_overrides
 from flexsim.stress import corner_rows, section_moments
@@ -433,7 +434,7 @@ class ReducedModel:
         """
         za = np.asarray(z, dtype=float)
         if za.ndim not in (2, 3) or za.shape[0] != 5 or za.shape[-1] != 3:
-            raise ValueError(f"z must have shape (5, n, 3) or (5, 3), got {za.shape}")
+            raise InputError(f"z must have shape (5, n, 3) or (5, 3), got {za.shape}")
         zz = za if za.ndim == 3 else za[:, None, :]
         keep, index = _repeated_rows(*zz)
         out = self.flat_compiled(*zz[:, keep], self._theta_rows(int(keep.sum())))
@@ -464,7 +465,7 @@ class ReducedModel:
         :mod:`flexsim.stress`) at samples z (5, n, 3) or (3, n, 3): q_A and its derivatives."""
         za = np.asarray(z, dtype=float)
         if za.ndim != 3 or za.shape[0] < 3 or za.shape[-1] != 3:
-            raise ValueError(f"z must have shape (k, n, 3) with k >= 3, got {za.shape}")
+            raise InputError(f"z must have shape (k, n, 3) with k >= 3, got {za.shape}")
         (rows,) = self.corner_compiled(*za[:3], self._theta_rows(za.shape[1]))
         return np.asarray(rows)
 
@@ -514,11 +515,11 @@ class ReducedModel:
         names = ("q_A", "dq_A", "ddq_A", "d3q_A", "d4q_A")
         given = [a for a in (q_A, dq_A, ddq_A, d3q_A, d4q_A) if a is not None]
         if (d3q_A is None) != (d4q_A is None):
-            raise ValueError("imu: give both d3q_A and d4q_A, or neither")
+            raise InputError("imu: give both d3q_A and d4q_A, or neither")
         qs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in given]
         for name, a in zip(names, qs, strict=False):
             if a.ndim != 2 or a.shape[1] != 3 or a.shape != qs[0].shape:
-                raise ValueError(f"imu: {name} must have shape (n, 3) like q_A, got {a.shape}")
+                raise InputError(f"imu: {name} must have shape (n, 3) like q_A, got {a.shape}")
         keep, index = _repeated_rows(*qs)
         out = list(self.imu_compiled(*[a[keep] for a in qs[:3]]))
         if self.beam_compliance and len(qs) == 5:
@@ -541,7 +542,7 @@ class ReducedModel:
         (what eq. (16) gives for a flat output at rest)."""
         qa = np.asarray(q_A, dtype=float)
         if qa.ndim != 2 or qa.shape[1] != 3:
-            raise ValueError(f"q_A must have shape (n, 3), got {qa.shape}")
+            raise InputError(f"q_A must have shape (n, 3), got {qa.shape}")
         keep, index = _repeated_rows(qa)
         rows = qa[keep]
         (Q_G,) = self._gravity_compiled(rows, self._theta_rows(len(rows)))
@@ -657,7 +658,7 @@ def build_reduced_model(
         or not np.allclose(Kv, Kv.T)
         or np.linalg.eigvalsh(Kv).min() <= 0
     ):
-        raise ValueError(
+        raise InputError(
             "K must be 3 positive stiffnesses or a symmetric positive definite 3 x 3 matrix "
             f"[N m/rad], got {np.asarray(K).tolist()}"
         )

@@ -38,6 +38,7 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from flexsim.atomic import note_written, temp_prefix
+from flexsim.errors import FlexsimError, InputError
 from flexsim.kinematics import Kinematics
 from flexsim.mjcf import Robot
 from flexsim.params import RobotParams
@@ -97,15 +98,19 @@ QUANTITIES = {
 }
 
 
-class ViewerUnavailableError(ConnectionError):
+class ViewerUnavailableError(FlexsimError, ConnectionError):
     """No rerun viewer can be started or reached (no display, or nothing at the address)."""
 
+    exit_code = 2
 
-class RecordingWriteError(OSError):
+
+class RecordingWriteError(FlexsimError, OSError):
     """A recording's file could not be written (rerun's file writer stopped: a full disk, a
     removed folder). With rerun-sdk 0.46.1 the stream of such a writer can hang when it is
     dropped and at interpreter exit, so a program that gets this error should end with
     ``os._exit`` (the ``flexsim`` command does)."""
+
+    exit_code = 2
 
 
 @dataclass(frozen=True)
@@ -212,7 +217,7 @@ def recording(
         part.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(part)))
     if not sinks:
-        raise ValueError("a recording needs a file, --spawn or --connect")
+        raise InputError("a recording needs a file, --spawn or --connect")
     rec.set_sinks(*sinks)  # type: ignore[arg-type]
     try:
         yield rec
@@ -578,7 +583,7 @@ def log_run(
     )
     if stress:
         if params is None:
-            raise ValueError("stress traces need the robot parameters (params=...)")
+            raise InputError("stress traces need the robot parameters (params=...)")
         from flexsim.metrics import sigma_b_combined, sigma_b_est
 
         _quantity(

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.errors import InputError
 from flexsim.files import read_npz
 from flexsim.trajectory import atomic_save_npz
 
@@ -64,7 +65,7 @@ RUN_UNITS = {
 }  # fmt: skip
 
 
-class RunLogFileError(ValueError):
+class RunLogFileError(InputError):
     """A run-log file with missing keys or arrays of the wrong shape."""
 
 
@@ -112,7 +113,7 @@ class RunLog:
             "hold": self.t > T + 1e-12,
         }
         if name not in masks:
-            raise ValueError(f"phase must be one of {sorted(masks)}, got {name!r}")
+            raise InputError(f"phase must be one of {sorted(masks)}, got {name!r}")
         return masks[name]
 
     def save(self, path: str | os.PathLike[str]) -> Path:

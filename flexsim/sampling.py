@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import qmc
 
+from flexsim.errors import InputError
 from flexsim.files import read_toml
 from flexsim.params import SCHEMA, ParameterError, RobotParams, models_dir, with_overrides
 
@@ -128,7 +129,7 @@ def latin_hypercube(spec: Sequence[Perturbation], n: int, seed: int) -> list[dic
     """``n`` seeded Latin-hypercube samples: one dict name -> sampled value (factor for
     ``scale``) per sample."""
     if n < 1:
-        raise ValueError(f"the number of samples must be >= 1, got {n}")
+        raise InputError(f"the number of samples must be >= 1, got {n}")
     u = qmc.LatinHypercube(d=len(spec), seed=np.random.default_rng(seed)).random(n)
     return [{p.name: p.value(float(u[i, j])) for j, p in enumerate(spec)} for i in range(n)]
 

@@ -48,6 +48,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
+
 __all__ = [
     "SHAPERS",
     "ShapedChain",
@@ -82,12 +84,12 @@ class Shaper:
         A = np.asarray(self.amplitudes, dtype=float)
         tau = np.asarray(self.delays, dtype=float)
         if A.ndim != 1 or A.shape != tau.shape or A.size == 0:
-            raise ValueError(f"amplitudes and delays must be equal-length 1-D arrays, got "
+            raise InputError(f"amplitudes and delays must be equal-length 1-D arrays, got "
                              f"{A.shape} and {tau.shape}")  # fmt: skip
         if not (np.all(np.isfinite(A)) and np.all(A > 0) and abs(A.sum() - 1.0) < 1e-9):
-            raise ValueError(f"amplitudes must be positive and sum to 1, got {A.tolist()}")
+            raise InputError(f"amplitudes must be positive and sum to 1, got {A.tolist()}")
         if not (np.all(np.isfinite(tau)) and tau[0] == 0.0 and np.all(np.diff(tau) >= 0)):
-            raise ValueError(f"delays must start at 0 and ascend, got {tau.tolist()}")
+            raise InputError(f"delays must start at 0 and ascend, got {tau.tolist()}")
         object.__setattr__(self, "amplitudes", A)
         object.__setattr__(self, "delays", tau)
 
@@ -127,7 +129,7 @@ class Shaper:
         rounded to a multiple of h, so each factor still cancels its mode, at the frequency
         that period implies (``modes`` holds it). A bare impulse train has each delay rounded."""
         if not (math.isfinite(h) and h > 0):
-            raise ValueError(f"interval must be > 0 s, got {h!r}")
+            raise InputError(f"interval must be > 0 s, got {h!r}")
         if self.modes:
             modes = []
             for kind, f, z in self.modes:
@@ -185,9 +187,9 @@ IDENTITY = Shaper(np.ones(1), np.zeros(1))
 def _damped(frequency_hz: float, zeta: float) -> tuple[float, float]:
     """(half damped period [s], K) of a mode."""
     if not (math.isfinite(frequency_hz) and frequency_hz > 0):
-        raise ValueError(f"shaper frequency must be > 0 Hz, got {frequency_hz!r}")
+        raise InputError(f"shaper frequency must be > 0 Hz, got {frequency_hz!r}")
     if not (math.isfinite(zeta) and 0 <= zeta < 1):
-        raise ValueError(f"shaper damping ratio must be in [0, 1), got {zeta!r}")
+        raise InputError(f"shaper damping ratio must be in [0, 1), got {zeta!r}")
     root = math.sqrt(1.0 - zeta**2)
     return 0.5 / (frequency_hz * root), math.exp(-zeta * math.pi / root)
 
@@ -216,7 +218,7 @@ def si_amplitudes(frequency_hz: float, zeta: float, band: float,
     from scipy.optimize import linprog
 
     if not (math.isfinite(band) and 0 < band < 1):
-        raise ValueError(f"SI shaper band must be a fraction in (0, 1), got {band!r}")
+        raise InputError(f"SI shaper band must be a fraction in (0, 1), got {band!r}")
     half, _ = _damped(frequency_hz, zeta)
     f = frequency_hz * np.linspace(1 - band, 1 + band, 41)
     w = 2 * np.pi * f
@@ -236,7 +238,7 @@ def si_amplitudes(frequency_hz: float, zeta: float, band: float,
         if res.success and res.x[-1] <= tolerance / 1.02:
             A = np.maximum(res.x[:n], 0.0)
             return np.asarray(A / A.sum())
-    raise ValueError(f"no SI shaper of up to {SI_MAX_IMPULSES} impulses keeps the residual "
+    raise InputError(f"no SI shaper of up to {SI_MAX_IMPULSES} impulses keeps the residual "
                      f"<= {tolerance:g} over +-{100 * band:.0f} % of {frequency_hz:g} Hz; "
                      "ask for a narrower band (--shaper-band)")  # fmt: skip
 
@@ -272,17 +274,17 @@ def make_shaper(
             band.
     """
     if kind not in SHAPERS:
-        raise ValueError(f"unknown shaper {kind!r}; valid: {', '.join(SHAPERS)}")
+        raise InputError(f"unknown shaper {kind!r}; valid: {', '.join(SHAPERS)}")
     freqs = [float(f) for f in np.atleast_1d(np.asarray(frequencies_hz, dtype=float))]
     if kind == "none":
         return IDENTITY
     if not freqs:
-        raise ValueError(f"shaper {kind!r} needs at least one frequency (--shaper-freq HZ)")
+        raise InputError(f"shaper {kind!r} needs at least one frequency (--shaper-freq HZ)")
     zetas = [float(z) for z in np.atleast_1d(np.asarray(damping, dtype=float))]
     if len(zetas) == 1:
         zetas *= len(freqs)
     if len(zetas) != len(freqs):
-        raise ValueError(f"give one damping ratio or one per frequency: {len(freqs)} "
+        raise InputError(f"give one damping ratio or one per frequency: {len(freqs)} "
                          f"frequencies, {len(zetas)} damping ratios")  # fmt: skip
     out = IDENTITY
     for f, z in zip(freqs, zetas, strict=True):

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.codegen import BoundFunction, compile_function
+from flexsim.errors import InputError
 from flexsim.fastloop import LoopInputs, compiled_cycles
 from flexsim.kinematics import Kinematics, UnreachableError
 from flexsim.loop_interface import CONTROL_LOG, MEASUREMENT, REFERENCE, SAMPLE, Controller
@@ -92,7 +93,7 @@ class SensorNoise:
         for k in ("q_M", "dq_M", "acc", "gyro"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"noise std {k} must be finite and >= 0, got {v}")
+                raise InputError(f"noise std {k} must be finite and >= 0, got {v}")
 
     @property
     def any(self) -> bool:
@@ -127,11 +128,11 @@ class SimOptions:
         for k in ("settle", "hold"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{k} must be a finite time >= 0 s, got {v}")
+                raise InputError(f"{k} must be a finite time >= 0 s, got {v}")
         if self.sensor_delay is not None and not (
             math.isfinite(self.sensor_delay) and 0 <= self.sensor_delay <= 0.1
         ):
-            raise ValueError(f"sensor_delay must be in [0, 0.1] s, got {self.sensor_delay}")
+            raise InputError(f"sensor_delay must be in [0, 0.1] s, got {self.sensor_delay}")
 
 
 class Plant(Protocol):
@@ -188,13 +189,13 @@ class MjcfPlant:
         self.cycle = float(robot.params.sensors.control_cycle)
         sub = self.cycle / m.opt.timestep
         if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
-            raise ValueError(
+            raise InputError(
                 f"the MJCF timestep {m.opt.timestep:g} s must divide the control "
                 f"cycle {self.cycle:g} s"
             )
         self.substeps = round(sub)
         if m.nsensordata != N_SAMPLE:
-            raise ValueError(f"MJCF robot has {m.nsensordata} sensor values, expected {N_SAMPLE}")
+            raise InputError(f"MJCF robot has {m.nsensordata} sensor values, expected {N_SAMPLE}")
         self.data = mujoco.MjData(m)
         self.record_qpos = record_qpos
         self.samples = np.zeros((0, N_SAMPLE))
@@ -311,7 +312,7 @@ class ReducedPlant:
 
     def __init__(self, model: ReducedModel, *, substeps: int = 4) -> None:
         if substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
+            raise InputError(f"substeps must be >= 1, got {substeps}")
         self.model = model
         self.cycle = float(model.params.sensors.control_cycle)
         self.substeps = substeps
@@ -458,7 +459,7 @@ def check_memory(cycles: int, plant: Plant, what: str) -> None:
     per = BYTES_PER_CYCLE + (8 * robot.model.nq if robot is not None else 0)  # the qpos log
     need, free = cycles * per, _free_memory()
     if need > free // 2:
-        raise ValueError(f"{what} is {cycles:.3g} control cycles, about {need / 1e9:.3g} GB of "
+        raise InputError(f"{what} is {cycles:.3g} control cycles, about {need / 1e9:.3g} GB of "
                          f"logs, more than half the free memory ({free / 1e9:.3g} GB); shorten "
                          "the trajectory or the hold")  # fmt: skip
 
@@ -581,7 +582,7 @@ def simulate(
         k_switch = k_id + math.ceil(adapter.latency / T - 1e-9)
         k_blended = k_switch + round(adapter.blend / T)
         if k_id <= d or k_blended >= n_settle:
-            raise ValueError(f"the adaptation needs a settle phase longer than its window, "
+            raise InputError(f"the adaptation needs a settle phase longer than its window, "
                              f"latency and blend ({adapter.window:g} + {adapter.latency:g} + "
                              f"{adapter.blend:g} s), got {n_settle * T:g} s")  # fmt: skip
         n = n_settle + math.ceil(trajectory.duration * adapter.max_stretch / T) + 1 + n_hold
@@ -651,7 +652,7 @@ def simulate(
         if res.law is not None and res.trajectory is not None:
             n_new = n_settle + math.ceil(res.trajectory.duration / T - 1e-9) + 1 + n_hold
             if n_new > n:
-                raise ValueError(f"the adapted trajectory ({res.trajectory.duration:.4g} s) is "
+                raise InputError(f"the adapted trajectory ({res.trajectory.duration:.4g} s) is "
                                  "longer than the adapter's max_stretch allows")  # fmt: skip
             ref0 = time.perf_counter()
             new_rows = _references(res.law, res.trajectory, t[:n_new], opt, d, T)

@@ -16,6 +16,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import FlexsimError, InputError
+
 __all__ = [
     "EquilibriumError",
     "eigenfrequencies",
@@ -30,13 +32,13 @@ FloatArray = NDArray[np.float64]
 Forces = Mapping[str, ArrayLike]
 
 
-class EquilibriumError(RuntimeError):
+class EquilibriumError(FlexsimError, RuntimeError):
     """Newton's method did not find a static equilibrium."""
 
 
 def _check_hinges(model: mujoco.MjModel) -> None:
     if model.nq != model.nv:
-        raise ValueError(f"statics assumes hinge/slide joints only (nq = nv), got nq = "
+        raise InputError(f"statics assumes hinge/slide joints only (nq = nv), got nq = "
                          f"{model.nq}, nv = {model.nv}")  # fmt: skip
 
 

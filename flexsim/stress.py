@@ -36,6 +36,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, Tube
 from flexsim.symbolic import time_derivatives
@@ -47,7 +48,7 @@ def thin_wall_section_modulus(tube: Tube, wall_tolerance: float) -> float:
     """W of eq. (34) [m^3] for a wall ``wall_tolerance`` (a fraction) thinner than nominal: the
     section a bound must hold for when the tube's wall may be that much under its drawing."""
     if not 0.0 <= wall_tolerance < 1.0:
-        raise ValueError(
+        raise InputError(
             f"wall tolerance must be a fraction in [0, 1), got {wall_tolerance!r} (0.1: the wall "
             "may be 10 % thinner than the parameter file's)"
         )
@@ -71,7 +72,7 @@ def section_moments(
     l1, l2 = (float(v) for v in params.link_lengths)
     x1, x2 = (float(v) for v in sections)
     if not (0.0 <= x1 < l1 and 0.0 <= x2 < l2):
-        raise ValueError(f"sections must lie on the beams, [0, {l1}) and [0, {l2}) m; got "
+        raise InputError(f"sections must lie on the beams, [0, {l1}) and [0, {l2}) m; got "
                          f"{sections!r}")  # fmt: skip
     if payload is None:
         payload = (params.payload_mass, params.payload_com_offset)

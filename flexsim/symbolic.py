@@ -16,6 +16,8 @@ from typing import Any
 
 import casadi as ca
 
+from flexsim.errors import InputError
+
 __all__ = ["time_derivative", "time_derivatives"]
 
 
@@ -26,7 +28,7 @@ def time_derivative(expr: Any, chain: Sequence[Any]) -> Any:
     further derivative that the chain does not hold and raises ``ValueError``.
     """
     if ca.depends_on(expr, chain[-1]):
-        raise ValueError("expression depends on the last element of the chain; extend the chain")
+        raise InputError("expression depends on the last element of the chain; extend the chain")
     out = ca.SX.zeros(expr.shape) if isinstance(expr, ca.SX) else ca.MX.zeros(expr.shape)
     for x, dx in itertools.pairwise(chain):
         if ca.depends_on(expr, x):

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from flexsim.atomic import atomic_write
 from flexsim.chain import ChainSpline, PlanChain
+from flexsim.errors import InputError
 from flexsim.files import read_npz
 from flexsim.reduced import ReducedModel
 
@@ -64,7 +65,7 @@ TRAJECTORY_UNITS = {
 _CHAIN_KEYS = ("t_grid", "chain_nodes", "chain_u", "chain_variable")
 
 
-class TrajectoryFileError(ValueError):
+class TrajectoryFileError(InputError):
     """A trajectory file that is missing keys or has arrays of the wrong shape."""
 
 
@@ -151,7 +152,7 @@ class Trajectory:
         for name, arr in (("dq_A", self.dq_A), ("ddq_A", self.ddq_A)):
             for where, row in (("start", arr[0]), ("end", arr[-1])):
                 if np.max(np.abs(row)) > rest_tol:
-                    raise ValueError(f"trajectory must be at rest at its {where}: {name} = "
+                    raise InputError(f"trajectory must be at rest at its {where}: {name} = "
                                      f"{row.tolist()} (tolerance {rest_tol:g})")  # fmt: skip
         tq = np.asarray(t, dtype=float)
         zs = self.z
@@ -277,7 +278,7 @@ MAX_SAMPLES = 1_000_000
 def check_samples(n: int, what: str) -> None:
     """Refuse a trajectory of more than :data:`MAX_SAMPLES` samples before allocating it."""
     if n > MAX_SAMPLES:
-        raise ValueError(f"{what} is {n:.3g} samples, more than the {MAX_SAMPLES:.0e} a "
+        raise InputError(f"{what} is {n:.3g} samples, more than the {MAX_SAMPLES:.0e} a "
                          "trajectory may have; shorten it or sample it more coarsely")  # fmt: skip
 
 
@@ -345,7 +346,7 @@ def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Pat
     """Save ``arrays`` to ``path`` (.npz) through a temporary file in the same folder."""
     p = Path(path)
     if p.suffix != ".npz":
-        raise ValueError(f"output file must end in .npz, got {p}")
+        raise InputError(f"output file must end in .npz, got {p}")
     return atomic_write(p, lambda f: np.savez(f, **arrays))
 
 
@@ -358,7 +359,7 @@ def trajectory_from_samples(
     tt = np.asarray(t, dtype=float)
     za = np.asarray(z, dtype=float)
     if za.shape != (5, len(tt), 3):
-        raise ValueError(f"z must have shape (5, {len(tt)}, 3) for {len(tt)} times, got {za.shape}")
+        raise InputError(f"z must have shape (5, {len(tt)}, 3) for {len(tt)} times, got {za.shape}")
     f = model.flat_outputs(za)
     _, tcp = model.kinematics.fk(za[0])
     info = {"params_digest": model.params.digest(), "K": model.K.tolist(),
@@ -389,9 +390,9 @@ def sample_trajectory(
     if t is None:
         step = model.params.sensors.control_cycle if dt is None else float(dt)
         if not (math.isfinite(step) and step > 0):
-            raise ValueError(f"dt must be a finite time > 0 s, got {dt}")
+            raise InputError(f"dt must be a finite time > 0 s, got {dt}")
         if not math.isfinite(source.duration):
-            raise ValueError(f"the duration must be finite, got {source.duration}")
+            raise InputError(f"the duration must be finite, got {source.duration}")
         n = int(np.ceil(source.duration / step - 1e-9)) + 1
         check_samples(n, f"{source.duration:g} s every {step:g} s")
         times = np.minimum(np.arange(n) * step, source.duration)

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics
 
 __all__ = ["MAX_DRAWS", "REGION", "Motion", "Region", "sample_motions"]
@@ -51,15 +52,15 @@ class Region:
         for name in ("radius", "azimuth_deg", "height"):
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(
+                raise InputError(
                     f"region {name} must be (low, high) with low < high, got {(lo, hi)}"
                 )
         if self.radius[0] <= 0:
-            raise ValueError(f"region radius must be > 0, got {self.radius}")
+            raise InputError(f"region radius must be > 0, got {self.radius}")
         for name in ("min_length", "reach_margin", "min_axis_distance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"region {name} must be finite and >= 0, got {v}")
+                raise InputError(f"region {name} must be finite and >= 0, got {v}")
 
     def describe(self) -> dict[str, object]:
         return asdict(self)
@@ -121,9 +122,9 @@ def sample_motions(
     Raises:
         ValueError: bad ``n`` or ``seed``, or a region in which no motion keeps the rules."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"the number of motions must be an integer >= 1, got {n!r}")
+        raise InputError(f"the number of motions must be an integer >= 1, got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-        raise ValueError(f"seed must be an integer in [0, 2^63), got {seed!r}")
+        raise InputError(f"seed must be an integer in [0, 2^63), got {seed!r}")
     rng = np.random.default_rng(seed)
     shoulder = np.asarray(kinematics.shoulder, dtype=float)
     out: list[Motion] = []
@@ -135,7 +136,7 @@ def sample_motions(
             out.append(Motion(len(out), np.round(a, 6), np.round(b, 6)))
             draws = 0
         elif draws >= MAX_DRAWS:
-            raise ValueError(
+            raise InputError(
                 f"no motion in {MAX_DRAWS} draws keeps the rules of the region "
                 f"{region.describe()}; widen it or lower min_length"
             )

@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.errors import InputError
 from flexsim.option_rules import check_options
 from flexsim.planners.points import BOUND_NAMES, CORNER, ELASTIC, ROWS, limits_of, model_limits
 from flexsim.planners.problem import SIGMA_CORNER, InfeasibleProblemError, PlannerOptions
@@ -64,7 +65,7 @@ def bound_names(options: PlannerOptions, limits: Mapping[str, FloatArray]) -> li
         if np.all(np.isfinite(limits[n])):
             names.append(n)
         elif np.any(np.isfinite(limits[n])):
-            raise ValueError(f"bound {n} must be finite everywhere or nowhere, got "
+            raise InputError(f"bound {n} must be finite everywhere or nowhere, got "
                              f"{np.asarray(limits[n]).tolist()}")  # fmt: skip
     return [n for n in BOUND_NAMES if n in names]
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from flexsim.cache import cache_dir
 from flexsim.codegen import source_digest
+from flexsim.errors import InputError
 from flexsim.path import Path as FlexPath
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions
@@ -46,7 +47,7 @@ class Case:
     def parse(cls, name: str) -> Case:
         """``pctom_elastic`` -> Case("pctom", True); ValueError names the valid cases."""
         if name not in CASES:
-            raise ValueError(f"unknown case {name!r}; valid: {', '.join(CASES)}")
+            raise InputError(f"unknown case {name!r}; valid: {', '.join(CASES)}")
         kind, bounds = name.split("_")
         return cls(kind, bounds == "elastic")
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
 from flexsim.path import Path
 from flexsim.reduced import ReducedModel
 
@@ -27,9 +28,9 @@ def _three(value: ArrayLike, what: str) -> FloatArray:
     try:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{what} must be three numbers, got {value!r}") from None
+        raise InputError(f"{what} must be three numbers, got {value!r}") from None
     if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{what} must be three finite numbers, got {np.asarray(value).tolist()}")
+        raise InputError(f"{what} must be three finite numbers, got {np.asarray(value).tolist()}")
     return v
 
 

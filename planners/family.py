@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline, PlanChain
+from flexsim.errors import InputError
 from flexsim.planners.cases import Case, cached_plan
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.rescale import Retimed, chain_trajectory, check_retimable, retime
@@ -57,12 +58,12 @@ class PlanFamily:
     def __post_init__(self) -> None:
         m = np.asarray(self.payloads, dtype=float)
         if m.ndim != 1 or m.size != len(self.plans) or m.size < 1 or np.any(np.diff(m) <= 0):
-            raise ValueError(f"a plan family needs increasing payloads, one plan each; got "
+            raise InputError(f"a plan family needs increasing payloads, one plan each; got "
                              f"{m.tolist()} and {len(self.plans)} plans")  # fmt: skip
         shapes = {(p.chain.variable, p.chain.spline.u.shape) if p.chain else None
                   for p in self.plans}  # fmt: skip
         if None in shapes or len(shapes) != 1:
-            raise ValueError("a plan family's plans must all keep their chain, of one variable "
+            raise InputError("a plan family's plans must all keep their chain, of one variable "
                              "and grid")  # fmt: skip
 
     def neighbours(self, mass: float) -> tuple[int, int, float]:
@@ -139,20 +140,20 @@ def check_family_motion(model: ReducedModel, trajectory: Trajectory) -> tuple[Ca
     meta = trajectory.meta
     kind, c = meta.get("kind"), trajectory.chain
     if kind not in ("pctom", "ptptom") or c is None:
-        raise ValueError("a plan family re-plans a PCTOM or PTPTOM plan from its chain: the "
+        raise InputError("a plan family re-plans a PCTOM or PTPTOM plan from its chain: the "
                          f"trajectory's meta has kind {kind!r} and it keeps "
                          f"{'a' if c else 'no'} chain")  # fmt: skip
     kin = model.kinematics
     if kind == "pctom":
         if c.line is None:
-            raise ValueError("a PCTOM plan family needs the plan's line (chain_line)")
+            raise InputError("a PCTOM plan family needs the plan's line (chain_line)")
         line = np.asarray(c.line, dtype=float)
     else:
         q = trajectory.q_A[[0, -1]]
         _, (a, b) = kin.fk(q)
         line = np.stack([a, b])
         if not np.allclose(kin.ik(line), q, atol=1e-8):
-            raise ValueError("a PTPTOM plan family re-plans between the IK of the plan's end "
+            raise InputError("a PTPTOM plan family re-plans between the IK of the plan's end "
                              "points; this plan's joint angles are another IK branch")  # fmt: skip
     return Case(kind, bool(meta["elastic_limits"])), line
 
@@ -172,7 +173,7 @@ def motion_family(
     Raises:
         ValueError: a trajectory the family cannot re-plan, a step that is not > 0."""
     if not (np.isfinite(step) and step > 0):
-        raise ValueError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
+        raise InputError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
     from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 
     case, line = check_family_motion(model, trajectory)
@@ -196,5 +197,5 @@ def motion_family(
         kept.append(float(m))
         plans.append(plan)
     if not plans:
-        raise ValueError("no payload of the family could be planned on this motion")
+        raise InputError("no payload of the family could be planned on this motion")
     return PlanFamily(np.asarray(kept), tuple(plans))

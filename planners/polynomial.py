@@ -18,6 +18,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.typing import ArrayLike, NDArray
 
+from flexsim.errors import InputError
 from flexsim.path import Path
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory
@@ -30,7 +31,7 @@ FloatArray = NDArray[np.float64]
 def rest_to_rest_polynomial(degree: int = 9) -> Polynomial:
     """s(tau) of odd ``degree`` = 2k + 1: s(0) = 0, s(1) = 1, s^(j)(0) = s^(j)(1) = 0 for j <= k."""
     if degree < 1 or degree % 2 == 0:
-        raise ValueError(f"degree must be odd and >= 1, got {degree}")
+        raise InputError(f"degree must be odd and >= 1, got {degree}")
     k = (degree - 1) // 2
     # s' is proportional to tau^k (1 - tau)^k: zero to order k - 1 at both ends, so s^(1..k) are
     # zero there; integrating and normalising avoids an ill-conditioned monomial solve.
@@ -49,7 +50,7 @@ class PathPolynomial:
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.duration) or self.duration <= 0:
-            raise ValueError(f"duration must be > 0 s, got {self.duration}")
+            raise InputError(f"duration must be > 0 s, got {self.duration}")
 
     @cached_property
     def _derivs(self) -> list[Polynomial]:

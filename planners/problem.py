@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.errors import InfeasibleProblemError, InputError, PlanningError
 from flexsim.planners.points import BOUND_NAMES, CORNER
 from flexsim.planners.polynomial import rest_to_rest_polynomial
 from flexsim.shaping import Shaper
@@ -97,19 +98,6 @@ SOLVERS = ("ipopt", "fatrop")
 MAX_N = 5000
 
 
-class PlanningError(RuntimeError):
-    """IPOPT did not converge: the message names its status, the iterations and the most
-    violated constraint; ``status`` is the outcome."""
-
-    def __init__(self, message: str, status: SolveStatus = SolveStatus.OTHER) -> None:
-        super().__init__(message)
-        self.status = status
-
-
-class InfeasibleProblemError(ValueError):
-    """The bounds cannot be met (e.g. a bound below the static gravity torque somewhere)."""
-
-
 #: the corner bound as a fraction of sigma_max (eq. 35), turned into :data:`CORNER` [N m] with
 #: the section modulus at ``PlannerOptions.wall_tolerance``
 #: (:func:`flexsim.planners.bounds.plan_limits`)
@@ -128,11 +116,11 @@ def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
     out: dict[str, tuple[float, ...]] = {}
     valid = (*BOUND_NAMES, SIGMA_CORNER)
     if SIGMA_CORNER in limits and CORNER in limits:
-        raise ValueError(f"give the corner bound once: {SIGMA_CORNER} (a fraction of "
+        raise InputError(f"give the corner bound once: {SIGMA_CORNER} (a fraction of "
                          f"sigma_max) or {CORNER} (N m per beam), not both")  # fmt: skip
     for name, value in limits.items():
         if name not in valid:
-            raise ValueError(f"unknown bound {name!r}; valid: {', '.join(valid)}")
+            raise InputError(f"unknown bound {name!r}; valid: {', '.join(valid)}")
         n_values = {CORNER: 2, SIGMA_CORNER: 1}.get(name, 3)
         what = {2: "one or two (beam 1, beam 2) positive finite numbers",
                 1: "one positive finite number",
@@ -141,7 +129,7 @@ def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
             v = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             count = "a number" + (f" or {n_values} numbers" if n_values > 1 else "")
-            raise ValueError(f"bound {name} must be {count}, got {value!r}") from None
+            raise InputError(f"bound {name} must be {count}, got {value!r}") from None
         if v.size == 1:
             v = np.repeat(v, n_values)
         finite_ok = name in ("ddQ_A", CORNER)
@@ -151,7 +139,7 @@ def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
             or np.any(v <= 0)
             or (not finite_ok and not np.all(np.isfinite(v)))
         ):
-            raise ValueError(f"bound {name} must be {what}, got "
+            raise InputError(f"bound {name} must be {what}, got "
                              f"{np.asarray(value).tolist()!r}")  # fmt: skip
         out[name] = tuple(float(x) for x in v)
     return out
@@ -215,19 +203,19 @@ class PlannerOptions:
         if self.shaper is not None and self.shaper.is_identity:
             object.__setattr__(self, "shaper", None)
         if isinstance(self.N, bool) or not isinstance(self.N, int) or not 4 <= self.N <= MAX_N:
-            raise ValueError(f"N must be an integer in [4, {MAX_N}], got {self.N!r} (the NLP "
+            raise InputError(f"N must be an integer in [4, {MAX_N}], got {self.N!r} (the NLP "
                              "grows with N: N = 200 plans in about a second)")  # fmt: skip
         if self.coarse_N is not None and self.coarse_N < 4:
-            raise ValueError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
+            raise InputError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
         if not (isinstance(self.wall_tolerance, (int, float)) and 0 <= self.wall_tolerance < 1):
-            raise ValueError(f"wall_tolerance must be a fraction in [0, 1), got "
+            raise InputError(f"wall_tolerance must be a fraction in [0, 1), got "
                              f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
         if self.regularization < 0:
-            raise ValueError(f"regularization must be >= 0, got {self.regularization}")
+            raise InputError(f"regularization must be >= 0, got {self.regularization}")
         if self.solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+            raise InputError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         if self.screen_margin is not None and not self.screen_margin > 0:
-            raise ValueError(f"screen_margin must be > 0 or None, got {self.screen_margin!r}")
+            raise InputError(f"screen_margin must be > 0 or None, got {self.screen_margin!r}")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from flexsim.errors import InputError
 from flexsim.path import Path
 from flexsim.planners.problem import POLY_SCALE, TimeOptimalProblem, polynomial_guess
 
@@ -83,9 +84,9 @@ def ptptom_problem(q_start: ArrayLike, q_end: ArrayLike) -> TimeOptimalProblem:
     q0 = np.asarray(q_start, dtype=float)
     q1 = np.asarray(q_end, dtype=float)
     if q0.shape != (3,) or q1.shape != (3,):
-        raise ValueError(f"end points must be 3 link angles, got {q0.tolist()}, {q1.tolist()}")
+        raise InputError(f"end points must be 3 link angles, got {q0.tolist()}, {q1.tolist()}")
     if np.max(np.abs(q1 - q0)) < 1e-9:
-        raise ValueError(f"end points are equal: q_A = {q0.tolist()} rad; nothing to plan")
+        raise InputError(f"end points are equal: q_A = {q0.tolist()} rad; nothing to plan")
     start = np.zeros((4, 3))
     end = np.zeros((4, 3))
     start[0], end[0] = q0, q1

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline, PlanChain
+from flexsim.errors import InputError
 from flexsim.planners.bounds import dense_check
 from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
@@ -86,7 +87,7 @@ def retimed_trajectory(model: ReducedModel, trajectory: Trajectory, lam: float) 
     """``trajectory`` re-timed by ``lam`` (> 0) and filled from ``model``'s flatness maps; from
     its chain where it has one (exact), else from its samples re-timed."""
     if not (math.isfinite(lam) and lam > 0):
-        raise ValueError(f"the stretch must be a finite number > 0, got {lam}")
+        raise InputError(f"the stretch must be a finite number > 0, got {lam}")
     meta = {**trajectory.meta, "retimed": {"stretch": lam, "from_t_e": trajectory.duration}}
     c = trajectory.chain
     if c is None:
@@ -109,10 +110,10 @@ def check_retimable(trajectory: Trajectory, *, allow_shaped: bool = False) -> No
     plan only with ``allow_shaped``: re-timed, its bounds hold, its shaper is detuned)."""
     meta = trajectory.meta
     if "limits" not in meta or "elastic_limits" not in meta:
-        raise ValueError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
+        raise InputError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
                          "holds no 'limits' / 'elastic_limits'")  # fmt: skip
     if meta.get("shaper") and not allow_shaped:
-        raise ValueError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
+        raise InputError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
                          "to the mode's period, which re-timing would stretch")  # fmt: skip
 
 
@@ -144,9 +145,9 @@ def retime(
     check_retimable(trajectory, allow_shaped=allow_shaped)
     meta = trajectory.meta
     if not (math.isfinite(max_stretch) and max_stretch >= 1):
-        raise ValueError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
+        raise InputError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
     if not 0.0 <= elastic_margin < 0.5:
-        raise ValueError(f"elastic_margin must be in [0, 0.5), got {elastic_margin}")
+        raise InputError(f"elastic_margin must be in [0, 0.5), got {elastic_margin}")
     limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
     names = tuple(n for n in BOUND_NAMES if n in limits and np.all(np.isfinite(limits[n]))
                   and (meta["elastic_limits"] or n not in ELASTIC))  # fmt: skip

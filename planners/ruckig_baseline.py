@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from flexsim._exports import require
+from flexsim.errors import InputError
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, trajectory_from_samples
 
@@ -43,7 +44,7 @@ def ruckig_trajectory(
 
     acc = np.asarray(max_acceleration, dtype=float).reshape(-1)
     if acc.shape != (3,) or not np.all(np.isfinite(acc)) or np.any(acc <= 0):
-        raise ValueError(
+        raise InputError(
             f"max_acceleration must be 3 positive values [rad/s^2], got {acc.tolist()}"
         )
     lim = model.params.limits
@@ -56,7 +57,7 @@ def ruckig_trajectory(
     traj = RuckigTrajectory(3)
     result = Ruckig(3).calculate(inp, traj)
     if result not in (Result.Working, Result.Finished):
-        raise ValueError(f"Ruckig found no motion: {result}")
+        raise InputError(f"Ruckig found no motion: {result}")
     step = float(model.params.sensors.control_cycle if dt is None else dt)
     t_e = float(traj.duration)
     t = np.linspace(0.0, t_e, int(np.ceil(t_e / step - 1e-9)) + 1)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline
+from flexsim.errors import InputError
 from flexsim.planners.problem import PlannerOptions, TimeOptimalProblem
 from flexsim.planners.results import PlanResult
 from flexsim.planners.solve import solve
@@ -73,7 +74,7 @@ def _check_carried(shaper: Shaper, used: Shaper, h: float) -> None:
         return
     asked = ", ".join(f"{f:g}" for _, f, _ in shaper.modes)
     got = ", ".join(f"{f:.4g}" for _, f, _ in used.modes)
-    raise ValueError(
+    raise InputError(
         f"the shaper's frequency {asked} Hz cannot be carried by the plan's grid (interval "
         f"{h * 1e3:.3g} ms): its delays round to {got} Hz, {100 * err:.0f} % off (limit "
         f"{100 * SHAPER_FREQUENCY_LIMIT:.0f} %); give frequencies up to about {0.1 / h:.0f} Hz "

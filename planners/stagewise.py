@@ -35,6 +35,7 @@ import scipy.sparse
 from numpy.typing import NDArray
 
 from flexsim.chain import chain_matrices
+from flexsim.errors import InputError
 from flexsim.planners.transcription import Grid, Rows
 
 __all__ = ["StageIndex", "StageLayout", "stage_layout"]
@@ -157,7 +158,7 @@ def stage_layout(grid: Grid, P: scipy.sparse.csr_matrix, x_start: FloatArray,
     """The stage-wise NLP of the IPOPT layout ``grid`` (its point map ``P``, bound rows
     ``rows`` of which ``keep`` are used) with the rest states ``x_start``, ``x_end`` (4, d)."""
     if grid.shaped:
-        raise ValueError("a shaped grid has no stage-wise layout (see flexsim.planners.stagewise)")
+        raise InputError("a shaped grid has no stage-wise layout (see flexsim.planners.stagewise)")
     ix = StageIndex(grid.d, grid.N)
     N, m = grid.N, rows.m
     stage_pt = _stage_of_points(N)

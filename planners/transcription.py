@@ -28,6 +28,7 @@ import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.chain import chain_matrices
+from flexsim.errors import InputError
 from flexsim.planners import assembly
 from flexsim.planners.points import (
     BOUND_NAMES,
@@ -74,7 +75,7 @@ class Grid:
         self.shifts = np.asarray(shifts, dtype=np.int64).reshape(-1)
         self.weights = np.asarray(weights, dtype=float).reshape(-1)
         if self.shifts.shape != self.weights.shape or self.shifts.min() < 0:
-            raise ValueError(f"bad shaper shifts {self.shifts.tolist()} / weights "
+            raise InputError(f"bad shaper shifts {self.shifts.tolist()} / weights "
                              f"{self.weights.tolist()}")  # fmt: skip
         self.shaped = self.shifts.size > 1 or int(self.shifts[0]) != 0
         self.Np = N + int(self.shifts.max())

@@ -442,3 +442,61 @@ def test_a_study_takes_a_wall_tolerance_for_its_mode_aware_cases(
     capsys.readouterr()
     assert main(base) == 2
     assert "the cases ['pctom_elastic'," in capsys.readouterr().err
+
+
+def test_exit_codes_follow_the_error_hierarchy() -> None:
+    """Each error the library raises on purpose is a FlexsimError with its exit code, and still
+    the built-in exception a caller catches; anything else is a bug (exit 1)."""
+    from flexsim.cli import exit_code
+    from flexsim.errors import (
+        FlexsimError,
+        InfeasibleProblemError,
+        InputError,
+        MissingExtraError,
+        PlanningError,
+        SimulationUnstableError,
+    )
+    from flexsim.experiments.mismatch import StudyMismatchError
+    from flexsim.experiments.study_table import StudyTableError
+    from flexsim.experiments.workspace import WorkspaceMismatchError
+    from flexsim.kinematics import UnreachableError
+    from flexsim.params import ParameterError
+    from flexsim.rerun_log import RecordingWriteError, ViewerUnavailableError
+    from flexsim.runlog import RunLogFileError
+    from flexsim.statics import EquilibriumError
+    from flexsim.trajectory import TrajectoryFileError
+
+    inputs = (InputError, ParameterError, TrajectoryFileError, RunLogFileError, UnreachableError,
+              StudyMismatchError, StudyTableError, WorkspaceMismatchError)  # fmt: skip
+    for cls in inputs:
+        assert issubclass(cls, ValueError) and exit_code(cls("x")) == 2, cls
+    assert exit_code(MissingExtraError("x")) == 2
+    assert exit_code(PlanningError("x")) == 3 and issubclass(PlanningError, RuntimeError)
+    assert exit_code(InfeasibleProblemError("x")) == 3
+    assert issubclass(InfeasibleProblemError, ValueError | PlanningError)
+    assert exit_code(SimulationUnstableError("x")) == 4
+    assert exit_code(RecordingWriteError(28, "x")) == 2 and issubclass(RecordingWriteError, OSError)
+    assert exit_code(ViewerUnavailableError("x")) == 2
+    assert issubclass(EquilibriumError, FlexsimError | RuntimeError)
+    assert exit_code(OSError(28, "No space left on device")) == 2
+    for bug in (ValueError("operands could not be broadcast"), KeyError("q_A"), TypeError("x")):
+        assert exit_code(bug) == 1, bug
+
+
+def test_a_bare_exception_is_a_bug_with_its_traceback_under_v(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A ValueError from inside a library (not the project's InputError) is not reported as
+    the user's bad input: exit 1, "internal error", and the traceback with -v."""
+    from flexsim.cli import cmd_model, main
+
+    def broken(*args: object, **kwargs: object) -> object:
+        raise ValueError("operands could not be broadcast together with shapes (3,) (4,)")
+
+    monkeypatch.setattr(cmd_model, "parameter_table", broken)
+    assert main(["model", "params"]) == 1
+    err = capsys.readouterr().err
+    assert "internal error: ValueError: operands could not be broadcast" in err
+    assert "Traceback" not in err
+    assert main(["-v", "model", "params"]) == 1
+    assert "Traceback (most recent call last)" in capsys.readouterr().err

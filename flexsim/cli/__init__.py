@@ -46,21 +46,14 @@ def _cut(message: str) -> str:
 
 
 def exit_code(error: BaseException) -> int:
-    """The exit code of an error a command raised (imports only what raised it)."""
-    mods = sys.modules
-    planning = mods.get("flexsim.planners.problem")
-    if planning is not None and isinstance(
-        error, (planning.PlanningError, planning.InfeasibleProblemError)
-    ):
-        return EXIT_PLAN
-    mjcf = mods.get("flexsim.mjcf")
-    if mjcf is not None and isinstance(error, mjcf.SimulationUnstableError):
-        return EXIT_UNSTABLE
-    exports = mods.get("flexsim._exports")
-    if exports is not None and isinstance(error, exports.MissingExtraError):
-        return EXIT_INPUT
-    if isinstance(error, (ValueError, OSError)):
-        # the library's input checks raise ValueError subclasses that name the bad value
+    """The exit code of an error a command raised: a :class:`flexsim.errors.FlexsimError`'s
+    own, 2 for a file the system could not read or write (OSError), else 1: a bug, whose
+    traceback ``-v`` prints (a ValueError from deep inside numpy is not the user's input)."""
+    from flexsim.errors import FlexsimError
+
+    if isinstance(error, FlexsimError):
+        return int(error.exit_code)
+    if isinstance(error, OSError):
         return EXIT_INPUT
     return EXIT_INTERNAL
 

@@ -10,6 +10,7 @@ from typing import Any
 
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
+from flexsim.errors import InputError
 from flexsim.files import check_output_file
 from flexsim.option_rules import check_options
 from flexsim.params import RobotParams, load_params, with_overrides
@@ -62,7 +63,7 @@ def poly(args: argparse.Namespace, report: Reporter) -> int:
 
     check_output_file(args.out, ".npz", "--out")
     if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION):
-        raise ValueError(f"--duration must be in (0, {MAX_DURATION:g}] s, got {args.duration}")
+        raise InputError(f"--duration must be in (0, {MAX_DURATION:g}] s, got {args.duration}")
     params = plan_params(args)
     model = build_reduced_model(params)
     path = FlexPath.from_params(params)
@@ -100,14 +101,14 @@ def _parse_limits(items: Sequence[str]) -> dict[str, list[float]]:
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name:
-            raise ValueError(f"--limit must be NAME=VALUE or NAME=V1,V2,V3, got {item!r}")
+            raise InputError(f"--limit must be NAME=VALUE or NAME=V1,V2,V3, got {item!r}")
         if name.strip() in out:
-            raise ValueError(f"--limit {name.strip()} is given twice ({items!r}); give each "
+            raise InputError(f"--limit {name.strip()} is given twice ({items!r}); give each "
                              "bound once")  # fmt: skip
         try:
             out[name.strip()] = [float(v) for v in value.split(",")]
         except ValueError:
-            raise ValueError(f"--limit {name}: not a number or 3 numbers: {value!r}") from None
+            raise InputError(f"--limit {name}: not a number or 3 numbers: {value!r}") from None
     return out
 
 
@@ -117,7 +118,7 @@ def _floats(text: str | None, what: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",")]
     except ValueError:
-        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
+        raise InputError(f"{what} must be comma-separated numbers, got {text!r}") from None
 
 
 def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:

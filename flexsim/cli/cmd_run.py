@@ -6,6 +6,7 @@ import argparse
 
 from flexsim.cli.output import print_json, vec
 from flexsim.cli.report import Reporter
+from flexsim.errors import InputError
 from flexsim.files import check_output_file
 from flexsim.option_rules import check_options
 from flexsim.params import load_params
@@ -146,7 +147,7 @@ def modes(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.modes import modes_along_path
 
     if args.points < 1:
-        raise ValueError(f"--points must be >= 1, got {args.points}")
+        raise InputError(f"--points must be >= 1, got {args.points}")
     params = load_params(args.params)
     model = build_reduced_model(params)
     # the robot the experiments simulate: one physics step per 400 us cycle

@@ -6,6 +6,7 @@ import argparse
 
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
+from flexsim.errors import InputError
 from flexsim.experiments.common import Context
 from flexsim.option_rules import check_options
 
@@ -59,7 +60,7 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     )  # fmt: skip
     for other in args.compare:
         if not (other / "summary.json").is_file():
-            raise ValueError(f"--compare {other}: no mismatch study there (summary.json missing)")
+            raise InputError(f"--compare {other}: no mismatch study there (summary.json missing)")
     compare_studies(args.compare)  # each one readable, before the study runs
     folder = args.out / ("mismatch_adaptive" if args.adaptive else "mismatch")
     run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
@@ -119,10 +120,10 @@ def _security(args: argparse.Namespace) -> object | None:
         return None
     missing = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is None]
     if missing:
-        raise ValueError(f"TLS needs --tls-ca-file, --tls-cert and --tls-key; missing {missing}")
+        raise InputError(f"TLS needs --tls-ca-file, --tls-cert and --tls-key; missing {missing}")
     for k, v in given.items():
         if not v.is_file():
-            raise ValueError(f"--{k.replace('_', '-')} {v} is not a file")
+            raise InputError(f"--{k.replace('_', '-')} {v} is not a file")
     from flexsim._exports import require
 
     security = require("distributed", "dask", "a TLS Dask cluster").Security
