@@ -69,8 +69,9 @@ def main(
 
     codegen.compile_seconds = counting  # type: ignore[assignment]
     runs = []
-    opts = SimOptions(settle=ADAPTIVE_SETTLE, hold=hold, noise=SensorNoise(acc=noise_acc),
-                      record_qpos=False)  # fmt: skip
+    opts = SimOptions(
+        settle=ADAPTIVE_SETTLE, hold=hold, noise=SensorNoise(acc=noise_acc), record_qpos=False
+    )
     cases = MODE_AWARE_CASES if mode_aware else CASES
     for case in cases:
         if mode_aware:
@@ -80,16 +81,17 @@ def main(
         else:
             traj, _ = cached_plan(model, case, PlannerOptions(N=200))
         law = make_controller("ac", model)
-        adapt = AdaptOptions(elastic_margin_per_kg=margin_per_kg,
-                             family_step=None if solve else AdaptOptions.family_step)  # fmt: skip
+        adapt = AdaptOptions(
+            elastic_margin_per_kg=margin_per_kg,
+            family_step=None if solve else AdaptOptions.family_step,
+        )
         t0 = time.perf_counter()
         adapter = PayloadAdapter(law, traj, adapt)  # the plan family: planned or from the cache
         family_s = time.perf_counter() - t0
         for m in payloads:
             robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=m))
             before = len(compiled)
-            run = simulate(MjcfPlant(robot, record_qpos=False), law, traj, opts,
-                           adapter=adapter)  # fmt: skip
+            run = simulate(MjcfPlant(robot, record_qpos=False), law, traj, opts, adapter=adapter)
             a = run.meta["adaptation"]
             row: dict[str, Any] = {
                 "case": case,
@@ -117,15 +119,23 @@ def main(
                     t_known = replan_mode_aware(model.with_payload(m), traj).duration
                 else:
                     t_known = cached_plan(model.with_payload(m), case, PlannerOptions(N=200))[
-                        0].duration  # fmt: skip
+                        0
+                    ].duration
                 row.update(t_e_known=t_known, adapted_over_known=a["t_e_adapted"] / t_known)
             if optimal and a.get("payload_identified_kg") is not None:
                 _, nominal = cached_plan(model, case, PlannerOptions(N=200), use_cache=False)
                 t0 = time.perf_counter()
-                res = plan_case(model.with_payload(a["payload_identified_kg"]), case,
-                                PlannerOptions(N=200), warm_start=nominal)  # fmt: skip
-                row.update(optimal_replan_s=time.perf_counter() - t0, optimal_t_e=res.t_e,
-                           optimal_iterations=res.iterations)  # fmt: skip
+                res = plan_case(
+                    model.with_payload(a["payload_identified_kg"]),
+                    case,
+                    PlannerOptions(N=200),
+                    warm_start=nominal,
+                )
+                row.update(
+                    optimal_replan_s=time.perf_counter() - t0,
+                    optimal_t_e=res.t_e,
+                    optimal_iterations=res.iterations,
+                )
             runs.append(row)
     codegen.compile_seconds = real  # type: ignore[assignment]
     errors = [abs(r["error_kg"]) for r in runs if r["error_kg"] is not None]
@@ -144,8 +154,9 @@ def main(
         summary.update(median_residual_m_s2=statistics.median(res), max_residual_m_s2=max(res))
     if known:
         ratios = [r["adapted_over_known"] for r in runs if not r["fell_back"]]
-        summary.update(median_adapted_over_known=statistics.median(ratios),
-                       max_adapted_over_known=max(ratios))  # fmt: skip
+        summary.update(
+            median_adapted_over_known=statistics.median(ratios), max_adapted_over_known=max(ratios)
+        )
     if optimal:
         opt = [r["optimal_replan_s"] for r in runs if "optimal_replan_s" in r]
         summary.update(
@@ -171,5 +182,18 @@ if __name__ == "__main__":
     ap.add_argument("--solve", action="store_true", help="mode-aware: solved in full, no family")
     ap.add_argument("--hold", type=float, default=0.0, help="hold after the motion [s]")
     a = ap.parse_args()
-    print(json.dumps(main(a.payloads, a.noise_acc, a.optimal, a.mode_aware, a.known,
-                          a.margin_per_kg, a.solve, a.hold), indent=1))  # fmt: skip
+    print(
+        json.dumps(
+            main(
+                a.payloads,
+                a.noise_acc,
+                a.optimal,
+                a.mode_aware,
+                a.known,
+                a.margin_per_kg,
+                a.solve,
+                a.hold,
+            ),
+            indent=1,
+        )
+    )

@@ -36,8 +36,12 @@ def main(repeats: int = 5) -> dict[str, object]:
     model = build_reduced_model(params)
     traj = polynomial_trajectory(model, Path.from_params(params), 1.05)
     opts = SimOptions()
-    out: dict[str, object] = {"trajectory_s": traj.duration, "settle_s": opts.settle,
-                              "hold_s": opts.hold, "repeats": repeats}  # fmt: skip
+    out: dict[str, object] = {
+        "trajectory_s": traj.duration,
+        "settle_s": opts.settle,
+        "hold_s": opts.hold,
+        "repeats": repeats,
+    }
     for timestep in (4e-4, 2e-4):
         robot = build_robot(params, MjcfOptions(timestep=timestep))
         row: dict[str, object] = {"nv": robot.model.nv}
@@ -71,8 +75,10 @@ def main(repeats: int = 5) -> dict[str, object]:
             row[f"us_per_physics_step{key}"] = float(timestep / np.median(phys) * 1e6)
         out[f"mjcf_timestep_{timestep:g}"] = row
     law = make_controller("ac", model)
-    rtf = [simulate(ReducedPlant(model), law, traj, opts).meta["realtime_factor"]
-           for _ in range(repeats)]  # fmt: skip
+    rtf = [
+        simulate(ReducedPlant(model), law, traj, opts).meta["realtime_factor"]
+        for _ in range(repeats)
+    ]
     out["reduced_rtf_closed_loop_ac"] = float(np.median(rtf))
     print(json.dumps(out, indent=1))
     return out

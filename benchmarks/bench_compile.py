@@ -58,14 +58,25 @@ def main(quick: bool) -> dict[str, object]:
                 if quick and opt == "-O1" and len(src) > 1_000_000:
                     continue
                 t0 = time.perf_counter()
-                subprocess.run([cc, opt, *CFLAGS, str(c), "-o", str(c.with_suffix(".so")), "-lm"],
-                               check=True)  # fmt: skip
+                subprocess.run(
+                    [cc, opt, *CFLAGS, str(c), "-o", str(c.with_suffix(".so")), "-lm"], check=True
+                )
                 dt = time.perf_counter() - t0
-                rows.append({"name": name, "bytes": len(src), "opt": opt, "seconds": dt,
-                             "bytes_per_s": len(src) / dt})  # fmt: skip
+                rows.append(
+                    {
+                        "name": name,
+                        "bytes": len(src),
+                        "opt": opt,
+                        "seconds": dt,
+                        "bytes_per_s": len(src) / dt,
+                    }
+                )
                 os.remove(c.with_suffix(".so"))
-    rate = {o: statistics.median(r["bytes_per_s"] for r in rows if r["opt"] == o)
-            for o in ("-O0", "-O1") if any(r["opt"] == o for r in rows)}  # fmt: skip
+    rate = {
+        o: statistics.median(r["bytes_per_s"] for r in rows if r["opt"] == o)
+        for o in ("-O0", "-O1")
+        if any(r["opt"] == o for r in rows)
+    }
     return {"rows": rows, "median_bytes_per_s": rate, "casadi": ca.__version__}
 
 

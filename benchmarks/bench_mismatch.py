@@ -21,15 +21,23 @@ def main(samples: int = 6) -> dict[str, object]:
     config = StudyConfig(samples=samples, seed=0)
     study_trajectories(config)  # plan once (or load from the cache) outside the timing
     runs = samples * len(config.cases)
-    out: dict[str, object] = {"samples": samples, "runs": runs, "grid": config.grid,
-                              "hold_s": config.hold, "settle_s": config.settle}  # fmt: skip
+    out: dict[str, object] = {
+        "samples": samples,
+        "runs": runs,
+        "grid": config.grid,
+        "hold_s": config.hold,
+        "settle_s": config.settle,
+    }
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             run_study(config, Path(tmp), workers=workers)
             wall = time.perf_counter() - t0
-        out[f"workers_{workers}"] = {"wall_s": wall, "runs_per_s": runs / wall,
-                                     "runs_per_s_per_worker": runs / wall / workers}  # fmt: skip
+        out[f"workers_{workers}"] = {
+            "wall_s": wall,
+            "runs_per_s": runs / wall,
+            "runs_per_s_per_worker": runs / wall / workers,
+        }
     print(json.dumps(out, indent=1))
     return out
 

@@ -18,8 +18,14 @@ from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.params import load_params
 
 
-def _rate(robot_model: mujoco.MjModel, q0: np.ndarray, motor_qpos: np.ndarray, nstep: int,
-          loop: bool, repeats: int) -> float:  # fmt: skip
+def _rate(
+    robot_model: mujoco.MjModel,
+    q0: np.ndarray,
+    motor_qpos: np.ndarray,
+    nstep: int,
+    loop: bool,
+    repeats: int,
+) -> float:
     d = mujoco.MjData(robot_model)
     rates = []
     for _ in range(repeats):
@@ -45,11 +51,17 @@ def main(repeats: int = 5) -> list[dict[str, float]]:
         nstep = round(1.0 / dt)
         c = _rate(robot.model, q0, robot.motor_qpos, nstep, False, repeats)
         py = _rate(robot.model, q0, robot.motor_qpos, nstep, True, repeats)
-        rows.append({
-            "segments": n, "nv": robot.model.nv, "steps_per_s_nstep": c,
-            "steps_per_s_python_loop": py, "realtime_factor_nstep": c * dt,
-            "realtime_factor_python_loop": py * dt, "nstep_over_loop": c / py,
-        })  # fmt: skip
+        rows.append(
+            {
+                "segments": n,
+                "nv": robot.model.nv,
+                "steps_per_s_nstep": c,
+                "steps_per_s_python_loop": py,
+                "realtime_factor_nstep": c * dt,
+                "realtime_factor_python_loop": py * dt,
+                "nstep_over_loop": c / py,
+            }
+        )
     print(json.dumps(rows, indent=1))
     return rows
 

@@ -42,8 +42,9 @@ def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, obje
 
     def step(x: Any, u: Any, dt: Any) -> Any:  # exact for a constant fourth derivative
         c = [dt**i / math.factorial(i) for i in range(5)]
-        return ca.vertcat(*[sum(c[i] * x[j + i] for i in range(4 - j)) + c[4 - j] * u
-                            for j in range(4)])  # fmt: skip
+        return ca.vertcat(
+            *[sum(c[i] * x[j + i] for i in range(4 - j)) + c[4 - j] * u for j in range(4)]
+        )
 
     def bounds(x: Any, u: Any) -> None:
         z = chain(x[0], x[1], x[2], x[3], u)
@@ -78,8 +79,12 @@ def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, obje
         t_e, status = float(opti.solve().value(T)), "Solve_Succeeded"
     except RuntimeError:
         t_e, status = float("nan"), str(opti.stats()["return_status"])
-    return {"t_e": t_e, "status": status, "iterations": int(opti.stats()["iter_count"]),
-            "solve_s": time.perf_counter() - t0}  # fmt: skip
+    return {
+        "t_e": t_e,
+        "status": status,
+        "iterations": int(opti.stats()["iter_count"]),
+        "solve_s": time.perf_counter() - t0,
+    }
 
 
 def main(grids: list[int]) -> list[dict[str, object]]:
@@ -97,14 +102,29 @@ def main(grids: list[int]) -> list[dict[str, object]]:
                     opts = PlannerOptions(N=N, elastic_limits=elastic)
                     t0 = time.perf_counter()
                     try:
-                        res = (plan_pctom(model, path, opts) if kind == "pctom"
-                               else plan_ptptom(model, opts, start_q=q0, end_q=q1))  # fmt: skip
-                        row = {"t_e": res.t_e, "iterations": res.iterations,
-                               "build_s": res.build_s, "solve_s": res.solve_s}  # fmt: skip
+                        res = (
+                            plan_pctom(model, path, opts)
+                            if kind == "pctom"
+                            else plan_ptptom(model, opts, start_q=q0, end_q=q1)
+                        )
+                        row = {
+                            "t_e": res.t_e,
+                            "iterations": res.iterations,
+                            "build_s": res.build_s,
+                            "solve_s": res.solve_s,
+                        }
                     except PlanningError as e:
                         row = {"error": str(e)}
-                    rows.append({"problem": kind, "elastic": elastic, "N": N, "variant": variant,
-                                 **row, "wall_s": time.perf_counter() - t0})  # fmt: skip
+                    rows.append(
+                        {
+                            "problem": kind,
+                            "elastic": elastic,
+                            "N": N,
+                            "variant": variant,
+                            **row,
+                            "wall_s": time.perf_counter() - t0,
+                        }
+                    )
                     print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     model = build_reduced_model(params)
     for N in grids:
@@ -113,8 +133,16 @@ def main(grids: list[int]) -> list[dict[str, object]]:
         for elastic in (True, False):
             t0 = time.perf_counter()
             row = naive_pctom(model, path, N, elastic)
-            rows.append({"problem": "pctom", "elastic": elastic, "N": N, "variant": "naive_opti",
-                         **row, "wall_s": time.perf_counter() - t0})  # fmt: skip
+            rows.append(
+                {
+                    "problem": "pctom",
+                    "elastic": elastic,
+                    "N": N,
+                    "variant": "naive_opti",
+                    **row,
+                    "wall_s": time.perf_counter() - t0,
+                }
+            )
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print(json.dumps(rows, indent=1))
     return rows

@@ -45,18 +45,30 @@ def main(repeats: int) -> dict[str, object]:
             for name, opts in variants.items():
                 t0 = time.perf_counter()
                 res = plan_case(model, f"{kind}_elastic", opts)
-                rows[name].append({"wall_s": time.perf_counter() - t0, "build_s": res.build_s,
-                                   "solve_s": res.solve_s, "iterations": res.iterations,
-                                   "t_e": res.t_e})  # fmt: skip
+                rows[name].append(
+                    {
+                        "wall_s": time.perf_counter() - t0,
+                        "build_s": res.build_s,
+                        "solve_s": res.solve_s,
+                        "iterations": res.iterations,
+                        "t_e": res.t_e,
+                    }
+                )
                 if name == "mode-aware":
                     prev = res
             tighter = dataclasses.replace(shaped, limits={**shaped.limits, "Q_A": 184.0})
             t0 = time.perf_counter()
             res = plan_case(model, f"{kind}_elastic", tighter, warm_start=prev)
             wall = time.perf_counter() - t0
-            rows["mode-aware warm"].append({"wall_s": wall, "build_s": res.build_s,
-                                            "solve_s": res.solve_s, "iterations": res.iterations,
-                                            "t_e": res.t_e})  # fmt: skip
+            rows["mode-aware warm"].append(
+                {
+                    "wall_s": wall,
+                    "build_s": res.build_s,
+                    "solve_s": res.solve_s,
+                    "iterations": res.iterations,
+                    "t_e": res.t_e,
+                }
+            )
         base_med = statistics.median(r["wall_s"] for r in rows["elastic"])
         out[kind] = {
             name: {

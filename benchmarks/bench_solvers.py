@@ -33,16 +33,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--grid", type=int, default=200)
-    ap.add_argument("--mu-init", type=float, default=None,
-                    help="FATROP's mu_init (default: the planner's)")  # fmt: skip
+    ap.add_argument(
+        "--mu-init", type=float, default=None, help="FATROP's mu_init (default: the planner's)"
+    )
     args = ap.parse_args()
     model = build_reduced_model(load_params())
     fatrop = {} if args.mu_init is None else {"mu_init": args.mu_init}
     out = {}
     for name in CASES:
         case = Case.parse(name)
-        opts = {"ipopt": PlannerOptions(N=args.grid),
-                "fatrop": PlannerOptions(N=args.grid, solver="fatrop", fatrop=fatrop)}  # fmt: skip
+        opts = {
+            "ipopt": PlannerOptions(N=args.grid),
+            "fatrop": PlannerOptions(N=args.grid, solver="fatrop", fatrop=fatrop),
+        }
         for o in opts.values():  # builds the NLPs (and compiles what is missing)
             plan_case(model, case, o)
         runs: dict[str, list] = {"ipopt": [], "fatrop": []}
@@ -54,11 +57,13 @@ def main() -> None:
             solver: {
                 "solve_s": statistics.median(r.solve_s for r in rs),
                 "iterations": statistics.median(r.iterations for r in rs),
-                **{k: statistics.median(_split(r.trajectory.meta)[k] for r in rs)
-                   for k in ("derivatives_s", "solver_s")},
+                **{
+                    k: statistics.median(_split(r.trajectory.meta)[k] for r in rs)
+                    for k in ("derivatives_s", "solver_s")
+                },
             }
             for solver, rs in runs.items()
-        }  # fmt: skip
+        }
         row["ipopt_over_fatrop"] = statistics.median(
             a.solve_s / b.solve_s for a, b in zip(runs["ipopt"], runs["fatrop"], strict=True)
         )
@@ -67,8 +72,12 @@ def main() -> None:
         row["t_e_rel_diff"] = max(abs(b.t_e / a.t_e - 1.0) for a, b in pairs)
         row["fatrop_fallbacks"] = sum(f is not None for f in fallback)
         out[name] = row
-    print(json.dumps({"grid": args.grid, "repeats": args.repeats, "fatrop_options": fatrop,
-                      "cases": out}, indent=1))  # fmt: skip
+    print(
+        json.dumps(
+            {"grid": args.grid, "repeats": args.repeats, "fatrop_options": fatrop, "cases": out},
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

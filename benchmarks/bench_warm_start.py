@@ -42,8 +42,11 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
     line = Path.from_params(params)
     kin = model.kinematics
     q0, q1 = kin.ik(params.path.start), kin.ik(params.path.end)
-    starts = {"cold": PlannerOptions(), "warm_all": PlannerOptions(screen_margin=None),
-              "warm": PlannerOptions()}  # fmt: skip
+    starts = {
+        "cold": PlannerOptions(),
+        "warm_all": PlannerOptions(screen_margin=None),
+        "warm": PlannerOptions(),
+    }
     planners: dict[str, Callable[..., PlanResult]] = {
         "pctom": lambda m, o, **kw: plan_pctom(m, line, o, **kw),
         "ptptom": lambda m, o, **kw: plan_ptptom(m, o, start_q=q0, end_q=q1, **kw),
@@ -65,13 +68,17 @@ def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object
                     res = plan(changed, opts, warm_start=None if start == "cold" else ref)
                     wall = time.perf_counter() - t0
                     row = {
-                        "problem": kind, "level": level or "default", "Q_A": qa,
-                        "start": start, "iterations": res.iterations,
+                        "problem": kind,
+                        "level": level or "default",
+                        "Q_A": qa,
+                        "start": start,
+                        "iterations": res.iterations,
                         "rows": [r["rows"] for r in res.trajectory.meta["screen"]],
                         "solve_s": res.solve_s,
-                        "wall_s": wall, "eval_s": res.trajectory.meta.get("eval_s", {}),
+                        "wall_s": wall,
+                        "eval_s": res.trajectory.meta.get("eval_s", {}),
                         "t_e": res.t_e,
-                    }  # fmt: skip
+                    }
                     rows.append(row)
                     print(json.dumps(row), flush=True)
     return rows

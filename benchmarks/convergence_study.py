@@ -29,10 +29,16 @@ def main(kind: str, grids: list[int]) -> list[dict[str, object]]:
         for N in grids:
             opts = PlannerOptions(N=N, elastic_limits=elastic)
             try:
-                r = plan_pctom(model, path, opts) if kind == "pctom" else plan_ptptom(
-                    model, opts, start_q=q0, end_q=q1)  # fmt: skip
-                row: dict[str, object] = {"t_e": r.t_e, "iterations": r.iterations,
-                                          "solve_s": r.solve_s}  # fmt: skip
+                r = (
+                    plan_pctom(model, path, opts)
+                    if kind == "pctom"
+                    else plan_ptptom(model, opts, start_q=q0, end_q=q1)
+                )
+                row: dict[str, object] = {
+                    "t_e": r.t_e,
+                    "iterations": r.iterations,
+                    "solve_s": r.solve_s,
+                }
             except PlanningError as e:
                 row = {"error": str(e)}
             case.append({"problem": kind, "elastic": elastic, "N": N, **row})

@@ -33,8 +33,10 @@ def main(motions: int, seed: int, grid: int) -> dict[str, Any]:
     nominal = build_reduced_model(params)
     robot = build_robot(params, MjcfOptions(timestep=float(params.sensors.control_cycle)))
     lines = [("paper line", params.path.start, params.path.end)]
-    lines += [(f"motion {m.id}", m.start, m.end)
-              for m in sample_motions(nominal.kinematics, motions, seed)]  # fmt: skip
+    lines += [
+        (f"motion {m.id}", m.start, m.end)
+        for m in sample_motions(nominal.kinematics, motions, seed)
+    ]
     runs = []
     for name, a, b in lines:
         model = nominal.with_path(a, b)
@@ -43,13 +45,21 @@ def main(motions: int, seed: int, grid: int) -> dict[str, Any]:
                 rule = ModeAwareRule(corner=corner)
                 opts = mode_aware_options(model, kind, PlannerOptions(N=grid), rule)
                 res = plan_case(model, f"{kind}_elastic", opts)
-                run = simulate(MjcfPlant(robot), make_controller("ac", model), res.trajectory,
-                               SimOptions())  # fmt: skip
+                run = simulate(
+                    MjcfPlant(robot), make_controller("ac", model), res.trajectory, SimOptions()
+                )
                 m = case_metrics(run, params)
-                runs.append({"motion": name, "problem": kind, "corner_bound": corner,
-                             "t_e": res.t_e, "corner": m["max_sigma_b_combined_ratio"],
-                             "eq34": m["max_sigma_b_ratio"],
-                             "residual_vibration": m["residual_vibration"]})  # fmt: skip
+                runs.append(
+                    {
+                        "motion": name,
+                        "problem": kind,
+                        "corner_bound": corner,
+                        "t_e": res.t_e,
+                        "corner": m["max_sigma_b_combined_ratio"],
+                        "eq34": m["max_sigma_b_ratio"],
+                        "residual_vibration": m["residual_vibration"],
+                    }
+                )
     summary = {}
     for kind in ("pctom", "ptptom"):
         off = [r for r in runs if r["problem"] == kind and r["corner_bound"] is None]
@@ -58,10 +68,13 @@ def main(motions: int, seed: int, grid: int) -> dict[str, Any]:
         summary[kind] = {
             "t_e_ratio_median": statistics.median(ratio),
             "t_e_ratio_max": max(ratio),
-            **{f"{q}_{tag}_{f.__name__}": f(r[q] for r in rows)
-               for tag, rows in (("without", off), ("with", on))
-               for q in ("corner", "residual_vibration") for f in (statistics.median, max)},
-        }  # fmt: skip
+            **{
+                f"{q}_{tag}_{f.__name__}": f(r[q] for r in rows)
+                for tag, rows in (("without", off), ("with", on))
+                for q in ("corner", "residual_vibration")
+                for f in (statistics.median, max)
+            },
+        }
     return {"grid": grid, "seed": seed, "runs": runs, "summary": summary}
 
 

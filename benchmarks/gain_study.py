@@ -33,16 +33,23 @@ def main() -> None:
     rows = []
     for kpq in (1.0, 2.0, 4.0):
         for kdq in (0.0, 0.005, 0.01, 0.02, 0.04):
-            g = Gains(g0.K_PM, g0.K_DM, np.array([kpq, *g0.K_PQ[1:]]),
-                      np.array([kdq, *g0.K_DQ[1:]]), g0.rule)  # fmt: skip
+            g = Gains(
+                g0.K_PM,
+                g0.K_DM,
+                np.array([kpq, *g0.K_PQ[1:]]),
+                np.array([kdq, *g0.K_DQ[1:]]),
+                g0.rule,
+            )
             law = make_controller("ac", model, gains=g)
             for s in (0.0, 0.5, 1.0):
                 q = model.kinematics.ik(
                     params.path.start + (params.path.end - params.path.start) * s
                 )
-                modes = [[round(m.frequency_hz, 2), round(m.damping_ratio, 3)]
-                         for m in closed_loop_modes(robot, law, q, max_frequency_hz=20.0)
-                         if m.label == "out-of-plane"]  # fmt: skip
+                modes = [
+                    [round(m.frequency_hz, 2), round(m.damping_ratio, 3)]
+                    for m in closed_loop_modes(robot, law, q, max_frequency_hz=20.0)
+                    if m.label == "out-of-plane"
+                ]
                 rows.append({"K_PQ1": kpq, "K_DQ1": kdq, "sigma": s, "modes": modes})
     print(json.dumps(rows, indent=1))
 

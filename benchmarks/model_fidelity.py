@@ -43,25 +43,34 @@ def main(motions: int, grid: int) -> dict[str, Any]:
     for name, beams in (("beam", True), ("lumped", False)):
         model = build_reduced_model(with_overrides(params, {"reduced.beam_compliance": beams}))
         ac = make_controller("ac", model)
-        motor = make_controller("ac", model, gains=dataclasses.replace(
-            ac.gains, K_PQ=np.zeros(3), K_DQ=np.zeros(3)))  # fmt: skip
+        motor = make_controller(
+            "ac", model, gains=dataclasses.replace(ac.gains, K_PQ=np.zeros(3), K_DQ=np.zeros(3))
+        )
         found: dict[str, dict[str, list[float]]] = {"motor loop": {}, "ac": {}}
         for m in sample_motions(model.kinematics, motions, 0):
             mm = model.with_path(m.start, m.end)
             for kind in ("pctom", "ptptom"):
                 traj, _ = cached_plan(mm, f"{kind}_elastic", PlannerOptions(N=grid))
                 for loop, law in (("motor loop", motor), ("ac", ac)):
-                    run = simulate(MjcfPlant(robot, record_qpos=False), law, traj,
-                                   SimOptions(settle=0.1, hold=0.6, record_qpos=False))  # fmt: skip
+                    run = simulate(
+                        MjcfPlant(robot, record_qpos=False),
+                        law,
+                        traj,
+                        SimOptions(settle=0.1, hold=0.6, record_qpos=False),
+                    )
                     e = tcp_acc_error(run)[run.phase("motion")]
                     rms = np.sqrt(np.mean(e**2, axis=0))
                     pos = np.linalg.norm(run["tcp"] - run["tcp_des"], axis=1)
                     cm = case_metrics(run, params)
                     rec = found[loop]
-                    for k, v in (("rms_x", rms[0]), ("rms_y", rms[1]), ("rms_z", rms[2]),
-                                 ("tcp_error_mm", 1e3 * pos.max()),
-                                 ("residual", cm["residual_vibration"]),
-                                 ("residual_low", cm["residual_low"])):  # fmt: skip
+                    for k, v in (
+                        ("rms_x", rms[0]),
+                        ("rms_y", rms[1]),
+                        ("rms_z", rms[2]),
+                        ("tcp_error_mm", 1e3 * pos.max()),
+                        ("residual", cm["residual_vibration"]),
+                        ("residual_low", cm["residual_low"]),
+                    ):
                         rec.setdefault(k, []).append(float(v))
         out[name] = {loop: {k: _stats(v) for k, v in rec.items()} for loop, rec in found.items()}
     return out

@@ -204,8 +204,9 @@ def reference_rows(law: ControlLaw, z: FloatArray, flat: dict[str, FloatArray]) 
             a1 = imu["a1"]
             if law.model.beam_compliance and law.elbow_cutoff_hz:
                 rigid = law.model.imu(z[0], z[1], z[2])["a1"]
-                a1 = rigid + _smooth(a1 - rigid, law.elbow_cutoff_hz,
-                                     law.model.params.sensors.control_cycle)  # fmt: skip
+                a1 = rigid + _smooth(
+                    a1 - rigid, law.elbow_cutoff_hz, law.model.params.sensors.control_cycle
+                )
             Q_ref = law.estimate(flat["q_M"], a1, imu["a2"])
             dQ_ref = law.dQ_filter.apply(Q_ref)
         return np.hstack([flat["q_M"], flat["dq_M"], Q_ref, dQ_ref, law.feedforward(z, flat)])

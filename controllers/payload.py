@@ -103,8 +103,12 @@ def modulating_kernels(length: int, cycle: float) -> tuple[FloatArray, ...]:
 
     def at(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         sn, cs = np.sin(a * t), np.cos(a * t)
-        return (sn**6, 6 * a * sn**5 * cs, 6 * a**2 * (5 * sn**4 * cs**2 - sn**6),
-                6 * a**3 * (20 * sn**3 * cs**3 - 16 * sn**5 * cs))  # fmt: skip
+        return (
+            sn**6,
+            6 * a * sn**5 * cs,
+            6 * a**2 * (5 * sn**4 * cs**2 - sn**6),
+            6 * a**3 * (20 * sn**3 * cs**3 - 16 * sn**5 * cs),
+        )
 
     t = np.arange(length + 1, dtype=float) * cycle
     w, w1, w2, w3 = at(t)
@@ -154,30 +158,36 @@ def identify_payload(
     qm, dqm, u = (np.asarray(a, dtype=float) for a in (q_M, dq_M, u_motor))
     n = len(qm)
     if not (qm.shape == dqm.shape == u.shape and qm.ndim == 2 and qm.shape[1] == 3):
-        raise IdentificationError(f"q_M, dq_M, u_motor must be (n, 3) each, got {qm.shape}, "
-                                  f"{dqm.shape}, {u.shape}")  # fmt: skip
+        raise IdentificationError(
+            f"q_M, dq_M, u_motor must be (n, 3) each, got {qm.shape}, {dqm.shape}, {u.shape}"
+        )
     if length < 8 or stride < 1:
         raise IdentificationError(f"length must be >= 8 and stride >= 1, got {length}, {stride}")
     need = length + 3 * stride + 2
     if n < need:
-        raise IdentificationError(f"{n} samples ({n * cycle:.3g} s) cannot identify the "
-                                  f"payload: need at least {need} ({need * cycle:.3g} s) of the "
-                                  "settle phase")  # fmt: skip
+        raise IdentificationError(
+            f"{n} samples ({n * cycle:.3g} s) cannot identify the "
+            f"payload: need at least {need} ({need * cycle:.3g} s) of the "
+            "settle phase"
+        )
     if not (np.all(np.isfinite(qm)) and np.all(np.isfinite(dqm)) and np.all(np.isfinite(u))):
         raise IdentificationError("the identification data hold non-finite values")
     lim = np.asarray(model.params.limits.Q_M_motor, dtype=float)
     saturated = np.abs(u) >= lim * (1 - 1e-9)
     if np.any(saturated):
         ax = sorted({int(a) + 1 for a in np.nonzero(saturated)[1]})
-        raise IdentificationError(f"the drive of axis {ax} is at its torque limit "
-                                  f"({lim.tolist()} N m) during the identification: the payload "
-                                  "is beyond what the motors hold")  # fmt: skip
+        raise IdentificationError(
+            f"the drive of axis {ax} is at its torque limit "
+            f"({lim.tolist()} N m) during the identification: the payload "
+            "is beyond what the motors hold"
+        )
     ratio = np.asarray(model.params.drives.gear_ratio, dtype=float)
     M_M, Kinv = np.asarray(model.M_M), np.linalg.inv(model.K)
 
     def Q_F(dq: FloatArray) -> FloatArray:
-        return np.asarray(model.friction_viscous * dq + model.friction_coulomb
-                          * np.tanh(dq / COULOMB_SMOOTHING))  # fmt: skip
+        return np.asarray(
+            model.friction_viscous * dq + model.friction_coulomb * np.tanh(dq / COULOMB_SMOOTHING)
+        )
 
     # q_A per sample (eq. 12 with a forward difference), only as the gravity terms' argument:
     # its error there is K^-1 M_M ddq_M, about 1e-4 rad
@@ -198,13 +208,19 @@ def identify_payload(
         # eq. (13) under <.>_w: Q_A = M_A ddq_A - Q_G, the pose nearly constant (mrad) and the
         # quadratic speed terms left out (below 0.03 N m at the settle phase's speeds)
         ys.append(Q_w - M0s[j] @ ddq_A + (w @ G0[k]) * cycle)
-        As.append(np.stack([M_ms[j] @ ddq_A - (w @ G_m[k]) * cycle,
-                            M_ws[j] @ ddq_A - (w @ G_w[k]) * cycle], axis=1))  # fmt: skip
+        As.append(
+            np.stack(
+                [M_ms[j] @ ddq_A - (w @ G_m[k]) * cycle, M_ws[j] @ ddq_A - (w @ G_w[k]) * cycle],
+                axis=1,
+            )
+        )
     y = np.concatenate(ys)
     A = np.concatenate(As)
     if np.linalg.matrix_rank(A, tol=1e-6 * np.abs(A).max()) < 2:
-        raise IdentificationError("the pose cannot tell the payload mass from its offset "
-                                  "(link 1 vertical or link 2 along gravity)")  # fmt: skip
+        raise IdentificationError(
+            "the pose cannot tell the payload mass from its offset "
+            "(link 1 vertical or link 2 along gravity)"
+        )
     c_nom = float(model.params.payload_com_offset)
     # neighbouring equations share length / stride of their samples: the least-squares
     # covariance is inflated by that overlap

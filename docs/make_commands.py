@@ -38,8 +38,13 @@ def commands(p: argparse.ArgumentParser, prefix: tuple[str, ...] = ()) -> list[t
 
 def help_text(cmd: tuple[str, ...]) -> str:
     env = {**os.environ, "COLUMNS": "100"}
-    r = subprocess.run([sys.executable, "-m", "flexsim", *cmd, "--help"], capture_output=True,
-                       text=True, env=env, check=True)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "flexsim", *cmd, "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
     return r.stdout.rstrip()
 
 

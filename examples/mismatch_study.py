@@ -21,8 +21,9 @@ def main(samples: int, quick: bool, out: Path) -> dict[str, object]:
         Perturbation("payload", "payload.mass", "value", "uniform", 0.0, 2.0, "kg"),
         Perturbation("gear_stiffness", "drives.gear_stiffness", "scale", "uniform", 0.8, 1.2),
     )
-    config = StudyConfig(samples=samples, seed=1, spec=spec, cases=("ptptom_elastic",),
-                         grid=50 if quick else 200)  # fmt: skip
+    config = StudyConfig(
+        samples=samples, seed=1, spec=spec, cases=("ptptom_elastic",), grid=50 if quick else 200
+    )
     folder = out / "mismatch_example"
     run_study(config, folder, workers=1, progress=print)
     summary = report(config, folder, study_trajectories(config), replay_worst=False)

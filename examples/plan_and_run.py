@@ -31,16 +31,24 @@ def main(quick: bool, out: Path) -> dict[str, float]:
     model = build_reduced_model(params)
     path = TcpPath.line([1.3, -0.3, -0.4], [1.2, 0.8, 0.4], model.kinematics)
     plan = plan_pctom(model, path, PlannerOptions(N=50 if quick else 200))
-    print(f"planned: t_e = {plan.t_e:.4f} s, {plan.iterations} IPOPT iterations, worst bound "
-          f"excess {max(plan.violations_pct.values()):+.3f} %")  # fmt: skip
+    print(
+        f"planned: t_e = {plan.t_e:.4f} s, {plan.iterations} IPOPT iterations, worst bound "
+        f"excess {max(plan.violations_pct.values()):+.3f} %"
+    )
 
     robot = build_robot(params, MjcfOptions(timestep=float(params.sensors.control_cycle)))
-    run = simulate(MjcfPlant(robot), make_controller("ac", model), plan.trajectory,
-                   SimOptions(settle=0.1, hold=0.6 if quick else 1.0))  # fmt: skip
+    run = simulate(
+        MjcfPlant(robot),
+        make_controller("ac", model),
+        plan.trajectory,
+        SimOptions(settle=0.1, hold=0.6 if quick else 1.0),
+    )
     m = case_metrics(run, params)
-    print(f"AC on the MJCF robot: RMS TCP-acceleration error {m['rms_tcp_acc_error']:.3f} m/s^2, "
-          f"residual vibration {m['residual_vibration']:.3f} m/s^2, max |Q_A| "
-          f"{max(m['max_abs_Q_A']):.0f} N m")  # fmt: skip
+    print(
+        f"AC on the MJCF robot: RMS TCP-acceleration error {m['rms_tcp_acc_error']:.3f} m/s^2, "
+        f"residual vibration {m['residual_vibration']:.3f} m/s^2, max |Q_A| "
+        f"{max(m['max_abs_Q_A']):.0f} N m"
+    )
     out.mkdir(parents=True, exist_ok=True)
     rrd = write_rrd(out / "plan_and_run.rrd", {"ac": (run, robot)}, kinematics=model.kinematics)
     print(f"recording: {rrd} (open it with `rerun {rrd}`)")

@@ -31,8 +31,10 @@ def main(quick: bool) -> dict[str, float]:
     model = build_reduced_model(params)
     modes = end_pose_modes(model)
     for m in modes:
-        print(f"end pose, closed loop: {m.frequency_hz:.2f} Hz, damping ratio "
-              f"{m.damping_ratio:.3f}, {m.label}")  # fmt: skip
+        print(
+            f"end pose, closed loop: {m.frequency_hz:.2f} Hz, damping ratio "
+            f"{m.damping_ratio:.3f}, {m.label}"
+        )
     shaper = make_shaper("ei", [m.frequency_hz for m in modes], [m.damping_ratio for m in modes])
     base = PlannerOptions(N=50 if quick else 200)
     shaped = dataclasses.replace(base, shaper=shaper, limits={"ddQ_A": 2e4})

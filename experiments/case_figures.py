@@ -63,8 +63,13 @@ def _limits(ctx: Context, case: str, signal: Any) -> list[tuple[float, float]]:
 
 
 def _motion(ax: Any, run: RunLog, first: bool) -> None:
-    ax.axvspan(0.0, run.duration, color="0.92", zorder=0,
-               label="motion, $0 \\leq t \\leq t_e$" if first else None)  # fmt: skip
+    ax.axvspan(
+        0.0,
+        run.duration,
+        color="0.92",
+        zorder=0,
+        label="motion, $0 \\leq t \\leq t_e$" if first else None,
+    )
 
 
 def _legend(fig: Any, axes: Any, ncol: int = 5) -> None:
@@ -76,8 +81,15 @@ def _legend(fig: Any, axes: Any, ncol: int = 5) -> None:
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
-    fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=8,
-               bbox_to_anchor=(0.5, 0.925), frameon=False)  # fmt: skip
+    fig.legend(
+        handles,
+        labels,
+        loc="upper center",
+        ncol=ncol,
+        fontsize=8,
+        bbox_to_anchor=(0.5, 0.925),
+        frameon=False,
+    )
 
 
 def _finish(
@@ -114,9 +126,8 @@ def _finish(
         "layout": layout,
         "canvas": canvas,
         "y_limits_shared_with": _partners(ctx, case),
-        "files": {"png": Path(png).name, "pdf": f"{name}.pdf",
-                  "rrd": os.path.relpath(rrd, folder)},
-    }  # fmt: skip
+        "files": {"png": Path(png).name, "pdf": f"{name}.pdf", "rrd": os.path.relpath(rrd, folder)},
+    }
     ctx.write_summary(folder, summary)
     return summary
 
@@ -131,13 +142,15 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
     run = ctx.case_run(case)
     fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
     # the paper's notation: 2a1 at the third joint (frame 2), 3a2 at the TCP (frame 3)
-    for col, (sensor, label) in enumerate((("a1", "{{}}_2{}_{{1,{}}}"),
-                                           ("a2", "{{}}_3{}_{{2,{}}}"))):  # fmt: skip
+    for col, (sensor, label) in enumerate(
+        (("a1", "{{}}_2{}_{{1,{}}}"), ("a2", "{{}}_3{}_{{2,{}}}"))
+    ):
         lims = _limits(ctx, case, lambda r, s=sensor: np.vstack([r[s], r[f"{s}_des"]]))
         for i, ax in enumerate(axes[:, col]):
             ax.plot(run.t, run[f"{sensor}_des"][:, i], "k", lw=1, label="desired")
-            ax.plot(run.t, run[sensor][:, i], color="tab:blue", lw=0.9,
-                    label="measured (MJCF robot)")  # fmt: skip
+            ax.plot(
+                run.t, run[sensor][:, i], color="tab:blue", lw=0.9, label="measured (MJCF robot)"
+            )
             _motion(ax, run, i == 0)
             ax.set_ylim(lims[i])
             ax.set_ylabel(f"${label.format('a', AXES[i])}$ [m/s$^2$]")
@@ -175,23 +188,44 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
     cols = 2 if ddQ_bound is None else 3
     fig, axes = plt.subplots(3, cols, figsize=(11 if cols == 2 else 15, 7.5), sharex=True)
     series = (
-        ("Q_{{A{}}}", "N m", run["Q_A_des"], run["Q_A_est"], run["Q_A_true"], lim.Q_A,
-         lambda r: np.vstack([r["Q_A_true"], r["Q_A_est"], r["Q_A_des"]])),
-        ("\\dot{{Q}}_{{A{}}}", "N m/s", run["dQ_A_des"], run["dQ_A_est"], dtrue, lim.dQ_A,
-         lambda r: np.vstack([dQ_A_true(r), r["dQ_A_est"], r["dQ_A_des"]])),
-    )  # fmt: skip
+        (
+            "Q_{{A{}}}",
+            "N m",
+            run["Q_A_des"],
+            run["Q_A_est"],
+            run["Q_A_true"],
+            lim.Q_A,
+            lambda r: np.vstack([r["Q_A_true"], r["Q_A_est"], r["Q_A_des"]]),
+        ),
+        (
+            "\\dot{{Q}}_{{A{}}}",
+            "N m/s",
+            run["dQ_A_des"],
+            run["dQ_A_est"],
+            dtrue,
+            lim.dQ_A,
+            lambda r: np.vstack([dQ_A_true(r), r["dQ_A_est"], r["dQ_A_des"]]),
+        ),
+    )
     for col, (sym, unit, des, est, true, bound, signal) in enumerate(series):
         lims = _limits(ctx, case, signal)
         for i, ax in enumerate(axes[:, col]):
             ax.plot(run.t, des[:, i], "k", lw=1, label="desired (eq. 18)")
             ax.plot(run.t, est[:, i], color="tab:blue", lw=0.9, label="estimated (IMU, eq. 20)")
             # on top: the quantity the bound is about
-            ax.plot(run.t, true[:, i], color="tab:orange", lw=0.9, label="true (gear spring)",
-                    zorder=3)  # fmt: skip
+            ax.plot(
+                run.t, true[:, i], color="tab:orange", lw=0.9, label="true (gear spring)", zorder=3
+            )
             for s in (-1, 1):
-                ax.axhline(s * bound[i], color="r", ls="--", lw=0.8,
-                           label=f"$\\pm$bound ({lim.Q_A[0]:g} N m, {lim.dQ_A[0]:g} N m/s)"
-                           if s > 0 and i == 0 and col == 0 else None)  # fmt: skip
+                ax.axhline(
+                    s * bound[i],
+                    color="r",
+                    ls="--",
+                    lw=0.8,
+                    label=f"$\\pm$bound ({lim.Q_A[0]:g} N m, {lim.dQ_A[0]:g} N m/s)"
+                    if s > 0 and i == 0 and col == 0
+                    else None,
+                )
             _motion(ax, run, i == 0 and col == 0)
             lo, hi = lims[i]
             ax.set_ylim(min(lo, -1.15 * bound[i]), max(hi, 1.15 * bound[i]))
@@ -213,9 +247,15 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
         for i, ax in enumerate(axes[:, 2]):
             ax.plot(run.t, planned[:, i], "k", lw=1, label="planned (derivative of eq. 16)")
             for s in (-1, 1):
-                ax.axhline(s * b[i], color="tab:purple", ls="--", lw=0.8,
-                           label=f"$\\pm\\ddot{{Q}}_A$ bound ({b[0]:.3g} N m/s$^2$)"
-                           if s > 0 and i == 0 else None)  # fmt: skip
+                ax.axhline(
+                    s * b[i],
+                    color="tab:purple",
+                    ls="--",
+                    lw=0.8,
+                    label=f"$\\pm\\ddot{{Q}}_A$ bound ({b[0]:.3g} N m/s$^2$)"
+                    if s > 0 and i == 0
+                    else None,
+                )
             _motion(ax, run, False)
             ax.set_ylim(-1.15 * b[i], 1.15 * b[i])
             ax.set_ylabel(f"$\\ddot{{Q}}_{{A{i + 1}}}$ [N m/s$^2$]")
@@ -223,9 +263,12 @@ def torque_figure(ctx: Context, name: str, case: str, figure: int | str) -> dict
         axes[-1, 2].set_xlabel("t [s]")
         ddQ_note = f"; planned $\\ddot{{Q}}_A$ peak / bound {peak_ddQ:.2f}"
     shown = "$Q_A$ and $\\dot{Q}_A$" if cols == 2 else "$Q_A$, $\\dot{Q}_A$ and $\\ddot{Q}_A$"
-    fig.suptitle(f"Fig. {figure}: {shown}, {case_title(case)} ($t_e$ = "
-                 f"{run.duration:.3f} s)\ntrue peak / bound: $Q_A$ {peak_Q:.2f}, "
-                 f"$\\dot{{Q}}_A$ {peak_dQ:.2f}{ddQ_note}", fontsize=10)  # fmt: skip
+    fig.suptitle(
+        f"Fig. {figure}: {shown}, {case_title(case)} ($t_e$ = "
+        f"{run.duration:.3f} s)\ntrue peak / bound: $Q_A$ {peak_Q:.2f}, "
+        f"$\\dot{{Q}}_A$ {peak_dQ:.2f}{ddQ_note}",
+        fontsize=10,
+    )
     _legend(fig, axes)
     fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     extra = {
@@ -261,34 +304,53 @@ def stress_figure(ctx: Context, name: str, case: str, figure: int) -> dict[str, 
     clim = _limits(ctx, case, lambda r: sigma_b_combined(r, ctx.params).max(axis=1)[:, None])[0]
     fig, axes = plt.subplots(4, 1, figsize=(8, 9.5), sharex=True)
     for i, ax in enumerate(axes[:3]):
-        ax.plot(run.t, gauge[:, i] * MPA, color="tab:orange", lw=0.9,
-                label="from the simulated beam moment, eq. (34)")  # fmt: skip
+        ax.plot(
+            run.t,
+            gauge[:, i] * MPA,
+            color="tab:orange",
+            lw=0.9,
+            label="from the simulated beam moment, eq. (34)",
+        )
         ax.plot(run.t, est[:, i] * MPA, color="tab:blue", lw=1, label="from IMUs, eqs. (20), (34)")
         ax.set_ylabel(f"$\\sigma_{{b,{i + 1}}}$ [N/mm$^2$]")
         ax.set_title(where[i], fontsize=8, loc="left")
         lo, hi = lims[i]
         ax.set_ylim(min(lo * MPA, -1.05 * smax * MPA), max(hi * MPA, 1.05 * smax * MPA))
     for b in range(corner.shape[1]):
-        axes[3].plot(run.t, corner[:, b] * MPA, lw=1, color=("tab:green", "tab:purple")[b % 2],
-                     label=f"corner, beam {b + 1} first hinge")  # fmt: skip
+        axes[3].plot(
+            run.t,
+            corner[:, b] * MPA,
+            lw=1,
+            color=("tab:green", "tab:purple")[b % 2],
+            label=f"corner, beam {b + 1} first hinge",
+        )
     axes[3].set_ylabel("$\\sigma_{corner}$ [N/mm$^2$]")
-    axes[3].set_title("tube corner, both bending directions: (|M_in| + |M_out|) / W", fontsize=8,
-                      loc="left")  # fmt: skip
+    axes[3].set_title(
+        "tube corner, both bending directions: (|M_in| + |M_out|) / W", fontsize=8, loc="left"
+    )
     axes[3].set_ylim(min(0.0, clim[0] * MPA), max(clim[1] * MPA, 1.05 * smax * MPA))
     for j, ax in enumerate(axes):
         for sgn in (-1, 1):
-            ax.axhline(sgn * smax * MPA, color="r", ls="--", lw=0.9,
-                       label=f"$\\pm\\sigma_{{max}}$ = {smax * MPA:.1f} N/mm$^2$ (eq. 35)"
-                       if sgn > 0 and j == 0 else None)  # fmt: skip
+            ax.axhline(
+                sgn * smax * MPA,
+                color="r",
+                ls="--",
+                lw=0.9,
+                label=f"$\\pm\\sigma_{{max}}$ = {smax * MPA:.1f} N/mm$^2$ (eq. 35)"
+                if sgn > 0 and j == 0
+                else None,
+            )
         _motion(ax, run, j == 0)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     after = ~run.phase("settle")
     peak_34 = float(np.max(np.abs(gauge[after])) / smax)
     peak_corner = float(np.max(corner[after]) / smax) if corner.shape[1] else float("nan")
-    fig.suptitle(f"Fig. {figure}: bending stresses, {case_title(case)}\npeak / "
-                 f"$\\sigma_{{max}}$: eq. (34) {peak_34:.2f}, corner {peak_corner:.2f}",
-                 fontsize=10)  # fmt: skip
+    fig.suptitle(
+        f"Fig. {figure}: bending stresses, {case_title(case)}\npeak / "
+        f"$\\sigma_{{max}}$: eq. (34) {peak_34:.2f}, corner {peak_corner:.2f}",
+        fontsize=10,
+    )
     _legend(fig, axes, ncol=3)
     fig.tight_layout(rect=(0, 0.02, 1, 0.9))
     extra = {

@@ -125,9 +125,13 @@ class Context:
                 opts = mode_aware_options(self.model, kind, opts)
                 base, label = f"{kind}_elastic", case
             self._plans[case], _ = cached_case_trajectory(
-                self.model, base, opts, use_cache=self.use_cache, progress=self.progress,
+                self.model,
+                base,
+                opts,
+                use_cache=self.use_cache,
+                progress=self.progress,
                 label=label,
-            )  # fmt: skip
+            )
         return self._plans[case]
 
     def case_run(self, case: str) -> RunLog:
@@ -166,9 +170,15 @@ class Context:
         stem = f"{kind}_mode_aware" if "mode_aware" in case else kind
         path = self.folder("runs") / f"{stem}.rrd"
         if path not in self._recordings:
-            write_rrd(path, {c: (self.case_run(c), self.robot) for c in cases},
-                      kinematics=self.model.kinematics, params=self.params, stress=True,
-                      name=stem, own_desired=True)  # fmt: skip
+            write_rrd(
+                path,
+                {c: (self.case_run(c), self.robot) for c in cases},
+                kinematics=self.model.kinematics,
+                params=self.params,
+                stress=True,
+                name=stem,
+                own_desired=True,
+            )
             self._recordings.add(path)
         return path
 
@@ -181,10 +191,18 @@ class Context:
         ``planned=False``: a figure of no time-optimal plan (figs. 5, 6: the polynomial), whose
         mark names only the short hold."""
         if self.quick:
-            grid = (f"plans on N = {QUICK_GRID} (the paper's figures: N = {GRID}), "
-                    if planned else "")  # fmt: skip
-            fig.text(0.005, 0.005, f"quick run: {grid}short hold", color="tab:red", fontsize=8,
-                     ha="left", va="bottom")  # fmt: skip
+            grid = (
+                f"plans on N = {QUICK_GRID} (the paper's figures: N = {GRID}), " if planned else ""
+            )
+            fig.text(
+                0.005,
+                0.005,
+                f"quick run: {grid}short hold",
+                color="tab:red",
+                fontsize=8,
+                ha="left",
+                va="bottom",
+            )
 
 
 def nrms(meas: FloatArray, ref: FloatArray) -> FloatArray:
@@ -228,12 +246,14 @@ def figure_layout(fig: Any) -> list[dict[str, Any]]:
     out = []
     for ax in fig.axes:
         leg = ax.get_legend()
-        out.append({
-            "title": ax.get_title() or ax.get_title(loc="left"),
-            "ylabel": ax.get_ylabel(),
-            "ylim": [float(v) for v in ax.get_ylim()],
-            "legend": [t.get_text() for t in leg.get_texts()] if leg else shared,
-        })  # fmt: skip
+        out.append(
+            {
+                "title": ax.get_title() or ax.get_title(loc="left"),
+                "ylabel": ax.get_ylabel(),
+                "ylim": [float(v) for v in ax.get_ylim()],
+                "legend": [t.get_text() for t in leg.get_texts()] if leg else shared,
+            }
+        )
     return out
 
 
@@ -246,12 +266,17 @@ def figure_canvas(fig: Any) -> dict[str, Any]:
     renderer = fig.canvas.get_renderer()
     W, H = fig.bbox.width, fig.bbox.height
     items: list[tuple[str, Any]] = [
-        (f"panel {i} ({ax.get_title() or ax.get_title(loc='left') or ax.get_ylabel()})",
-         ax.get_tightbbox(renderer))
+        (
+            f"panel {i} ({ax.get_title() or ax.get_title(loc='left') or ax.get_ylabel()})",
+            ax.get_tightbbox(renderer),
+        )
         for i, ax in enumerate(fig.axes)
-    ]  # fmt: skip
-    items += [(t.get_text(), t.get_window_extent(renderer)) for t in fig.texts
-              if t.get_visible() and t.get_text().strip()]  # fmt: skip
+    ]
+    items += [
+        (t.get_text(), t.get_window_extent(renderer))
+        for t in fig.texts
+        if t.get_visible() and t.get_text().strip()
+    ]
     items += [("legend", leg.get_window_extent(renderer)) for leg in fig.legends]
     off = [
         {"what": what, "extent_px": [round(float(v), 1) for v in (bb.x0, bb.y0, bb.x1, bb.y1)]}

@@ -28,16 +28,21 @@ def run(ctx: Context) -> dict[str, Any]:
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(sim.t, sim["a2"][:, i], color="0.35", lw=1.2, label="sim (reduced model)")
-        ax.plot(meas.t, meas["a2"][:, i], "--", color="tab:blue", lw=1,
-                label="meas (MJCF robot)")  # fmt: skip
+        ax.plot(meas.t, meas["a2"][:, i], "--", color="tab:blue", lw=1, label="meas (MJCF robot)")
         ax.set_ylabel(f"$a_{{{'xyz'[i]},2}}$ [m/s$^2$]")
         ax.grid(alpha=0.3)
         ax.set_title(f"normalised RMS difference {100 * diff[i]:.1f} %", fontsize=9)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Fig. 5: TCP accelerations under PD control, sim vs meas")
     # one legend above the panels, where it covers no curve
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=2, fontsize=8,
-               bbox_to_anchor=(0.5, 0.95), frameon=False)  # fmt: skip
+    fig.legend(
+        *axes[0].get_legend_handles_labels(),
+        loc="upper center",
+        ncol=2,
+        fontsize=8,
+        bbox_to_anchor=(0.5, 0.95),
+        frameon=False,
+    )
     fig.tight_layout(rect=(0, 0.02, 1, 0.92))
     ctx.quick_mark(fig, planned=False)
     layout = figure_layout(fig)

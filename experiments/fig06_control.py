@@ -41,8 +41,14 @@ def run(ctx: Context) -> dict[str, Any]:
     for i, ax in enumerate(axes):
         ax.plot(ref.t, ref["a2_des"][:, i], "k", lw=1, label="desired")
         ax.plot(runs["pd"].t, runs["pd"]["a2"][:, i], color="tab:orange", lw=1, label="PD")
-        ax.plot(ref.t, ref["a2"][:, i], "--", color="tab:blue", lw=1,
-                label="AC (flatness feed-forward + eq. 17)")  # fmt: skip
+        ax.plot(
+            ref.t,
+            ref["a2"][:, i],
+            "--",
+            color="tab:blue",
+            lw=1,
+            label="AC (flatness feed-forward + eq. 17)",
+        )
         ax.set_ylabel(f"$a_{{{'xyz'[i]},2}}$ [m/s$^2$]")
         ax.grid(alpha=0.3)
     axes[0].set_title(
@@ -52,8 +58,14 @@ def run(ctx: Context) -> dict[str, Any]:
     )
     axes[-1].set_xlabel("t [s]")
     fig.suptitle("Fig. 6: TCP accelerations, PD vs acceleration control (AC), MJCF robot")
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=3, fontsize=8,
-               bbox_to_anchor=(0.5, 0.95), frameon=False)  # fmt: skip
+    fig.legend(
+        *axes[0].get_legend_handles_labels(),
+        loc="upper center",
+        ncol=3,
+        fontsize=8,
+        bbox_to_anchor=(0.5, 0.95),
+        frameon=False,
+    )
     fig.tight_layout(rect=(0, 0.02, 1, 0.91))
     ctx.quick_mark(fig, planned=False)
     layout = figure_layout(fig)

@@ -41,9 +41,12 @@ def run(ctx: Context) -> dict[str, Any]:
         ax.scatter(*elbow[k], color="k", marker="s", s=25)
         ax.scatter(*tcp[k], color="k", marker="^", s=30)
         # below the start and beside the end, away from the arm and the path
-        ax.text(*(tcp[k] + np.array([0.0, 0.0, -0.2] if k == 0 else [0.0, 0.0, 0.1])),
-                f"{label} ($\\sigma$ = {abs(k)})", fontsize=8,
-                ha="center" if k == 0 else "right")  # fmt: skip
+        ax.text(
+            *(tcp[k] + np.array([0.0, 0.0, -0.2] if k == 0 else [0.0, 0.0, 0.1])),
+            f"{label} ($\\sigma$ = {abs(k)})",
+            fontsize=8,
+            ha="center" if k == 0 else "right",
+        )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -57,10 +60,17 @@ def run(ctx: Context) -> dict[str, Any]:
     ax.set_yticks(np.arange(-0.8, 0.81, 0.4))
     ax.set_zticks(np.arange(-1.0, 1.01, 0.5))
     # the legend beside the title, outside the 3D box (inside it covered the box's far edges)
-    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", ncol=4, fontsize=8,
-               bbox_to_anchor=(0.5, 0.93), frameon=False)  # fmt: skip
-    fig.suptitle("Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)",
-                 fontsize=10)  # fmt: skip
+    fig.legend(
+        *ax.get_legend_handles_labels(),
+        loc="upper center",
+        ncol=4,
+        fontsize=8,
+        bbox_to_anchor=(0.5, 0.93),
+        frameon=False,
+    )
+    fig.suptitle(
+        "Fig. 7: straight line trajectory in space (IMUs: square elbow, triangle TCP)", fontsize=10
+    )
     layout = figure_layout(fig)
     canvas = figure_canvas(fig)
     png = save_figure(fig, folder / f"{NAME}.png", pdf=True)

@@ -113,15 +113,21 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if self.adaptive and self.settle < ADAPTIVE_SETTLE:
-            raise InputError(f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
-                             f"re-plan, re-arm, blend in), got {self.settle} s")  # fmt: skip
+            raise InputError(
+                f"an adaptive study needs settle >= {ADAPTIVE_SETTLE} s (identify, "
+                f"re-plan, re-arm, blend in), got {self.settle} s"
+            )
         if not (isinstance(self.wall_tolerance, float | int) and 0 <= self.wall_tolerance < 1):
-            raise InputError(f"wall_tolerance must be a fraction in [0, 1), got "
-                             f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
+            raise InputError(
+                f"wall_tolerance must be a fraction in [0, 1), got "
+                f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)"
+            )
         if self.wall_tolerance and not set(self.cases) & set(MODE_AWARE_CASES):
-            raise InputError(f"wall_tolerance {self.wall_tolerance:g} is the wall the mode-aware "
-                             f"plans' corner bound holds for; the cases {list(self.cases)} have "
-                             f"none (add {' or '.join(MODE_AWARE_CASES)})")  # fmt: skip
+            raise InputError(
+                f"wall_tolerance {self.wall_tolerance:g} is the wall the mode-aware "
+                f"plans' corner bound holds for; the cases {list(self.cases)} have "
+                f"none (add {' or '.join(MODE_AWARE_CASES)})"
+            )
         if isinstance(self.samples, bool) or not 1 <= self.samples <= MAX_SAMPLES:
             raise InputError(f"samples must be 1 ... {MAX_SAMPLES}, got {self.samples}")
         if isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
@@ -136,9 +142,11 @@ class StudyConfig:
             raise InputError(f"case(s) {twice} given more than once")
         reserved = RESERVED_COLUMNS & {p.name for p in self.spec}
         if reserved:
-            raise ParameterError(f"mismatch spec: parameter name(s) {sorted(reserved)} are columns "
-                                 f"of the study table; rename them (reserved: "
-                                 f"{', '.join(sorted(RESERVED_COLUMNS))})")  # fmt: skip
+            raise ParameterError(
+                f"mismatch spec: parameter name(s) {sorted(reserved)} are columns "
+                f"of the study table; rename them (reserved: "
+                f"{', '.join(sorted(RESERVED_COLUMNS))})"
+            )
         names = [p.name for p in self.spec]
         if len(set(names)) != len(names):
             raise ParameterError(f"mismatch spec: parameter names must differ, got {names}")
@@ -151,8 +159,10 @@ class StudyConfig:
     def digest(self, params: RobotParams) -> str:
         """What makes a study's rows: the config (seed, samples, spec, cases, grid, holds), the
         nominal parameters and the code that plans, simulates and measures them."""
-        blob = json.dumps({**self.describe(), "params": params.digest(),
-                           "code": source_digest(__name__)}, sort_keys=True)  # fmt: skip
+        blob = json.dumps(
+            {**self.describe(), "params": params.digest(), "code": source_digest(__name__)},
+            sort_keys=True,
+        )
         return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -183,11 +193,15 @@ def check_spec(params: RobotParams, spec: Sequence[Perturbation]) -> None:
                 raise ParameterError(f"{where}: at {end:g}: {e}") from None
         if p.key in SIM_KEYS:
             continue
-        if all(_model_bytes(apply_sample(params, [p], {p.name: end})[0]) == base
-               for end in (p.low, p.high)):  # fmt: skip
-            raise ParameterError(f"{where}: does not change the simulated MJCF robot (the plans "
-                                 "and the controller stay nominal); perturb a key of the robot "
-                                 "itself, e.g. drives.gear_stiffness")  # fmt: skip
+        if all(
+            _model_bytes(apply_sample(params, [p], {p.name: end})[0]) == base
+            for end in (p.low, p.high)
+        ):
+            raise ParameterError(
+                f"{where}: does not change the simulated MJCF robot (the plans "
+                "and the controller stay nominal); perturb a key of the robot "
+                "itself, e.g. drives.gear_stiffness"
+            )
 
 
 def _model_bytes(params: RobotParams) -> bytes:
@@ -260,15 +274,20 @@ def run_case(
 
     _, model = _nominal(task.config.params_path)
     real = real or _real_robot(task)
-    opts = SimOptions(settle=task.config.settle, hold=task.config.hold,
-                      sensor_delay=real.sensor_delay, record_qpos=record_qpos)  # fmt: skip
+    opts = SimOptions(
+        settle=task.config.settle,
+        hold=task.config.hold,
+        sensor_delay=real.sensor_delay,
+        record_qpos=record_qpos,
+    )
     law = make_controller("ac", model)
     adapter = None
     if task.config.adaptive:
         margin = AdaptOptions(elastic_margin_per_kg=task.config.adapt_margin_per_kg)
         adapter = PayloadAdapter(law, trajectory, margin)
-    run = simulate(MjcfPlant(real.robot, record_qpos=record_qpos), law, trajectory, opts,
-                   adapter=adapter)  # fmt: skip
+    run = simulate(
+        MjcfPlant(real.robot, record_qpos=record_qpos), law, trajectory, opts, adapter=adapter
+    )
     return run, real
 
 
@@ -285,9 +304,11 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
             if task.config.adaptive:
                 a = run.meta["adaptation"]
                 m = a.get("payload_identified_kg")
-                row.update(payload_identified_kg=math.nan if m is None else m,
-                           stretch=a.get("stretch", 1.0) if not a["fell_back"] else 1.0,
-                           fell_back=int(a["fell_back"]))  # fmt: skip
+                row.update(
+                    payload_identified_kg=math.nan if m is None else m,
+                    stretch=a.get("stretch", 1.0) if not a["fell_back"] else 1.0,
+                    fell_back=int(a["fell_back"]),
+                )
         except (SimulationUnstableError, ParameterError, ValueError, RuntimeError) as e:
             row.update({k: math.nan for k in METRICS})
             if task.config.adaptive:
@@ -306,11 +327,21 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
 MAX_WORKERS = 256
 
 
-def _failed_rows(task: SampleTask, trajectories: Mapping[str, Trajectory],
-                 why: str) -> list[dict[str, Any]]:  # fmt: skip
+def _failed_rows(
+    task: SampleTask, trajectories: Mapping[str, Trajectory], why: str
+) -> list[dict[str, Any]]:
     """The rows of a sample whose worker died: recorded as failed, with why."""
-    return [{"sample": task.index, "case": c, **task.values, **{k: math.nan for k in METRICS},
-             "t_e": trajectories[c].duration, "error": why} for c in task.config.cases]  # fmt: skip
+    return [
+        {
+            "sample": task.index,
+            "case": c,
+            **task.values,
+            **{k: math.nan for k in METRICS},
+            "t_e": trajectories[c].duration,
+            "error": why,
+        }
+        for c in task.config.cases
+    ]
 
 
 def study_trajectories(
@@ -328,8 +359,9 @@ def study_trajectories(
             kind = c.split("_")[0]
             thin = replace(opts, wall_tolerance=config.wall_tolerance)
             ma = mode_aware_options(model, kind, thin)
-            out[c] = cached_case_trajectory(model, f"{kind}_elastic", ma, progress=progress,
-                                            label=c)[0]  # fmt: skip
+            out[c] = cached_case_trajectory(
+                model, f"{kind}_elastic", ma, progress=progress, label=c
+            )[0]
             if config.adaptive:
                 mode_aware_family(model, out[c], progress=progress)
         else:
@@ -373,9 +405,11 @@ def run_study(
     if meta_path.exists():
         old = read_json(meta_path, "study config", StudyMismatchError)
         if not isinstance(old, dict) or "digest" not in old or "config" not in old:
-            raise StudyMismatchError(f"study config {meta_path} is not a flexsim study.json "
-                                     "(needs 'digest' and 'config'); remove the folder or use "
-                                     "another --out")  # fmt: skip
+            raise StudyMismatchError(
+                f"study config {meta_path} is not a flexsim study.json "
+                "(needs 'digest' and 'config'); remove the folder or use "
+                "another --out"
+            )
         if old.get("digest") != digest:
             was = old["config"] if isinstance(old["config"], dict) else {}
             raise StudyMismatchError(
@@ -384,12 +418,15 @@ def run_study(
                 "remove it"
             )
     elif table.exists() and table.stat().st_size > 0:
-        raise StudyMismatchError(f"{table} has rows but {meta_path} is missing, so the study "
-                                 "they belong to is unknown; remove the folder or use another "
-                                 "--out")  # fmt: skip
+        raise StudyMismatchError(
+            f"{table} has rows but {meta_path} is missing, so the study "
+            "they belong to is unknown; remove the folder or use another "
+            "--out"
+        )
     else:
-        atomic_write_text(meta_path, json.dumps({"digest": digest, "config": config.describe()},
-                                                indent=1))  # fmt: skip
+        atomic_write_text(
+            meta_path, json.dumps({"digest": digest, "config": config.describe()}, indent=1)
+        )
     trajectories = study_trajectories(config, progress=say)
     samples = latin_hypercube(config.spec, config.samples, config.seed)
     counts: dict[int, int] = {}
@@ -407,11 +444,17 @@ def run_study(
         return _failed_rows(task, trajectories, why)
 
     with steps(progress, "mismatch samples", len(tasks)) as advance:
-        for rows in execute(tasks, run_sample, trajectories, failed_rows, workers=n_workers,
-                            scheduler=scheduler, security=security,
-                            connect_timeout=connect_timeout):  # fmt: skip
+        for rows in execute(
+            tasks,
+            run_sample,
+            trajectories,
+            failed_rows,
+            workers=n_workers,
+            scheduler=scheduler,
+            security=security,
+            connect_timeout=connect_timeout,
+        ):
             append_rows(table, rows, columns)
             failed = sum(1 for r in rows if r["error"])
-            advance(f"sample {rows[0]['sample']}"
-                    + (f", {failed} run(s) failed" if failed else ""))  # fmt: skip
+            advance(f"sample {rows[0]['sample']}" + (f", {failed} run(s) failed" if failed else ""))
     return finalize(table, columns, list(config.cases))

@@ -77,9 +77,13 @@ def _columns(rows: list[dict[str, str]], case: str, names: list[str]) -> dict[st
 def _quantiles(x: np.ndarray) -> dict[str, float]:
     if x.size == 0:
         return {"n": 0}
-    return {"n": int(x.size), "p50": float(np.percentile(x, 50)),
-            "p95": float(np.percentile(x, 95)), "max": float(np.max(x)),
-            "mean": float(np.mean(x))}  # fmt: skip
+    return {
+        "n": int(x.size),
+        "p50": float(np.percentile(x, 50)),
+        "p95": float(np.percentile(x, 95)),
+        "max": float(np.max(x)),
+        "mean": float(np.mean(x)),
+    }
 
 
 def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
@@ -94,8 +98,12 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
         if e not in cols or n not in cols:
             continue
         entry: dict[str, Any] = {}
-        for m in ("residual_vibration", "max_sigma_b_ratio", "max_sigma_b_combined_ratio",
-                  "rms_tcp_acc_error"):  # fmt: skip
+        for m in (
+            "residual_vibration",
+            "max_sigma_b_ratio",
+            "max_sigma_b_combined_ratio",
+            "rms_tcp_acc_error",
+        ):
             pe, pn = stats[e][m].get("p95", math.nan), stats[n][m].get("p95", math.nan)
             entry[m] = {"p95_with": pe, "p95_without": pn, "ratio_without_over_with": pn / pe}
         entry["share_sigma_b_above_max"] = {
@@ -133,9 +141,14 @@ def analyse(rows: list[dict[str, str]], config: StudyConfig) -> dict[str, Any]:
     if config.adaptive:
         ok = [r for r in rows if not r["error"]]
         fell_back = float(np.mean([float(r["fell_back"]) for r in ok])) if ok else math.nan
-    return {"stats": stats, "failed": failed, "robustness": robustness,
-            "sensitivity": sensitivity, "rows": len(rows),
-            "fell_back_share": fell_back}  # fmt: skip
+    return {
+        "stats": stats,
+        "failed": failed,
+        "robustness": robustness,
+        "sensitivity": sensitivity,
+        "rows": len(rows),
+        "fell_back_share": fell_back,
+    }
 
 
 def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str, Any]) -> Any:
@@ -145,16 +158,18 @@ def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str,
     for ax, m in zip(flat[: len(metrics)], metrics, strict=True):
         data = [_columns(rows, c, [m])[m] for c in config.cases]
         ax.boxplot(data, showfliers=True)
-        ax.set_xticks(range(1, len(config.cases) + 1),
-                      [_case_label(c) for c in config.cases], fontsize=7)  # fmt: skip
+        ax.set_xticks(
+            range(1, len(config.cases) + 1), [_case_label(c) for c in config.cases], fontsize=7
+        )
         if m in ("max_sigma_b_ratio", "max_sigma_b_combined_ratio"):
             ax.axhline(1.0, color="r", ls="--", lw=0.8, label="sigma_max")
         ax.set_title(f"{TITLES[m]} [{SHOWN[m]}]", fontsize=9)
         ax.grid(alpha=0.3)
     band = _noise_band(config.samples)
     labels = {p.name: f"{p.name.replace('_', ' ')} ({p.key})" for p in config.spec}
-    for ax, m in zip(flat[len(metrics) :], ("residual_vibration", "max_sigma_b_ratio"),
-                     strict=True):  # fmt: skip
+    for ax, m in zip(
+        flat[len(metrics) :], ("residual_vibration", "max_sigma_b_ratio"), strict=True
+    ):
         s = analysis["sensitivity"][m]
         names = list(s)
         ax.barh([labels.get(n, n) for n in names[::-1]], [s[n] for n in names][::-1])
@@ -166,12 +181,20 @@ def _figure(rows: list[dict[str, str]], config: StudyConfig, analysis: dict[str,
         ax.set_title(f"rank correlation: {short[m]}", fontsize=9)
         ax.tick_params(labelsize=7)
         ax.legend(loc="lower right", fontsize=7)
-    fig.suptitle(f"Model mismatch: {config.samples} samples (seed {config.seed}), AC on the "
-                 "perturbed MJCF robot, plans and controller nominal")  # fmt: skip
-    fig.text(0.5, 0.005, f"{config.samples} samples per case: a box's whiskers and a p95 rest on "
-             f"the few largest samples, and a rank correlation inside +-{band:.2f} is within "
-             "chance (95 %); more samples (--samples) narrow both", ha="center", fontsize=8,
-             color="tab:red")  # fmt: skip
+    fig.suptitle(
+        f"Model mismatch: {config.samples} samples (seed {config.seed}), AC on the "
+        "perturbed MJCF robot, plans and controller nominal"
+    )
+    fig.text(
+        0.5,
+        0.005,
+        f"{config.samples} samples per case: a box's whiskers and a p95 rest on "
+        f"the few largest samples, and a rank correlation inside +-{band:.2f} is within "
+        "chance (95 %); more samples (--samples) narrow both",
+        ha="center",
+        fontsize=8,
+        color="tab:red",
+    )
     fig.tight_layout(rect=(0, 0.03, 1, 0.96))
     return fig
 
@@ -201,13 +224,18 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
     ]
     paired = {k: r for k, r in a["robustness"].items() if "residual_vibration" in r}
     if paired:
-        lines += ["", "| planner | residual vibration [m/s^2] | sigma_b / sigma_max (eq. 34) | "
-                  "corner stress / sigma_max (eq. 34') | RMS TCP acc. error [m/s^2] | share "
-                  "with sigma_b > sigma_max (eq. 34 / corner) |",
-                  "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        lines += [
+            "",
+            "| planner | residual vibration [m/s^2] | sigma_b / sigma_max (eq. 34) | "
+            "corner stress / sigma_max (eq. 34') | RMS TCP acc. error [m/s^2] | share "
+            "with sigma_b > sigma_max (eq. 34 / corner) |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
     else:
-        lines += ["", "(no planner with both cases, with and without the elastic bounds, in "
-                  "this study)"]  # fmt: skip
+        lines += [
+            "",
+            "(no planner with both cases, with and without the elastic bounds, in this study)",
+        ]
     for kind, r in paired.items():
         rv, sb, rms = r["residual_vibration"], r["max_sigma_b_ratio"], r["rms_tcp_acc_error"]
         sh, shc = r["share_sigma_b_above_max"], r["share_corner_above_max"]
@@ -221,19 +249,29 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
         )
     ma = {k: r["mode_aware"] for k, r in a["robustness"].items() if "mode_aware" in r}
     if ma:
-        lines += ["", "Mode-aware plans: 95th percentile of the residual vibration "
-                  + ", ".join(f"{k.upper()} {v['residual_vibration_p95']:.3f} m/s^2 "
-                              f"({100 * v['share_sigma_b_above_max']:.0f} % with sigma_b > "
-                              f"sigma_max by eq. (34), corner stress p95 {v['corner_p95']:.3f} "
-                              f"sigma_max, {100 * v['share_corner_above_max']:.0f} % over it)"
-                              for k, v in ma.items()) + "."]  # fmt: skip
+        lines += [
+            "",
+            "Mode-aware plans: 95th percentile of the residual vibration "
+            + ", ".join(
+                f"{k.upper()} {v['residual_vibration_p95']:.3f} m/s^2 "
+                f"({100 * v['share_sigma_b_above_max']:.0f} % with sigma_b > "
+                f"sigma_max by eq. (34), corner stress p95 {v['corner_p95']:.3f} "
+                f"sigma_max, {100 * v['share_corner_above_max']:.0f} % over it)"
+                for k, v in ma.items()
+            )
+            + ".",
+        ]
     lines += ["", "## Sensitivity (mean Spearman rank correlation over the cases)", ""]
     for m, s in a["sensitivity"].items():
         ranked = ", ".join(f"{p} {v:+.2f}" for p, v in s.items())
         lines.append(f"- {m}: {ranked}")
-    lines += ["", "## Per case (median / 95th percentile)", "",
-              "| case | " + " | ".join(f"{m} [{u}]" for m, u in SHOWN.items()) + " |",
-              "| --- |" + " --- |" * len(SHOWN)]  # fmt: skip
+    lines += [
+        "",
+        "## Per case (median / 95th percentile)",
+        "",
+        "| case | " + " | ".join(f"{m} [{u}]" for m, u in SHOWN.items()) + " |",
+        "| --- |" + " --- |" * len(SHOWN),
+    ]
     for c, st in a["stats"].items():
         cells = [
             f"{st[m]['p50']:.3g} / {st[m]['p95']:.3g}" if st[m].get("n") else "-" for m in SHOWN
@@ -242,13 +280,18 @@ def _markdown(config: StudyConfig, summary: dict[str, Any]) -> str:
     w, files = summary.get("worst"), summary["files"]
     if w:
         rrd = files.get("worst_rrd")
-        lines += ["", f"Worst case (largest residual vibration): sample {w['sample']}, "
-                      f"{w['case']}, {float(w['residual_vibration']):.3f} m/s^2"
-                      + (f", replayed in [{rrd}]({rrd})." if rrd else ".")]  # fmt: skip
+        lines += [
+            "",
+            f"Worst case (largest residual vibration): sample {w['sample']}, "
+            f"{w['case']}, {float(w['residual_vibration']):.3f} m/s^2"
+            + (f", replayed in [{rrd}]({rrd})." if rrd else "."),
+        ]
     if "comparison" in summary:
         lines += _comparison_markdown(summary["comparison"])
-    lines += ["", f"Table: [{files['table']}]({files['table']}), figure: "
-              f"[{files['png']}]({files['png']})."]  # fmt: skip
+    lines += [
+        "",
+        f"Table: [{files['table']}]({files['table']}), figure: [{files['png']}]({files['png']}).",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -280,17 +323,27 @@ def compare_studies(folders: Sequence[Path]) -> dict[str, Any]:
             out[study_label(summ["config"])] = entry
         except (KeyError, TypeError, AttributeError, ValueError) as e:
             why = f"{type(e).__name__}: {e}"
-            raise InputError(f"{file} is not the summary of a flexsim mismatch study ({why}); "
-                             "run the study again") from None  # fmt: skip
+            raise InputError(
+                f"{file} is not the summary of a flexsim mismatch study ({why}); "
+                "run the study again"
+            ) from None
     return out
 
 
 def _comparison_markdown(comparison: dict[str, Any]) -> list[str]:
     kinds = sorted({k for e in comparison.values() for k in e if k in ("pctom", "ptptom")})
-    lines = ["", "## The studies side by side (plans with the elastic bounds)", "",
-             "| study | " + " | ".join(f"{k.upper()} residual p95 [m/s^2] | {k.upper()} share "
-                                        "sigma_b > sigma_max" for k in kinds) + " | fell back |",
-             "| --- |" + " --- | --- |" * len(kinds) + " --- |"]  # fmt: skip
+    lines = [
+        "",
+        "## The studies side by side (plans with the elastic bounds)",
+        "",
+        "| study | "
+        + " | ".join(
+            f"{k.upper()} residual p95 [m/s^2] | {k.upper()} share sigma_b > sigma_max"
+            for k in kinds
+        )
+        + " | fell back |",
+        "| --- |" + " --- | --- |" * len(kinds) + " --- |",
+    ]
     for label, e in comparison.items():
         cells = []
         for k in kinds:
@@ -331,11 +384,21 @@ def report(
         pnames = [p.name for p in config.spec]
         task = SampleTask(int(worst["sample"]), {p: float(worst[p]) for p in pnames}, config)
         run, real = run_case(task, trajectories[worst["case"]], record_qpos=True)
-        rrd = write_rrd(folder / "worst_case.rrd", {f"sample{task.index}": (run, real.robot)},
-                        params=real.params, stress=True, name="mismatch_worst_case")  # fmt: skip
+        rrd = write_rrd(
+            folder / "worst_case.rrd",
+            {f"sample{task.index}": (run, real.robot)},
+            params=real.params,
+            stress=True,
+            name="mismatch_worst_case",
+        )
         files["worst_rrd"] = Path(rrd).name
-    summary = {"config": config.describe(), "analysis": analysis, "worst": worst, "files": files,
-               "layout": layout}  # fmt: skip
+    summary = {
+        "config": config.describe(),
+        "analysis": analysis,
+        "worst": worst,
+        "files": files,
+        "layout": layout,
+    }
     write_summary(folder, summary)
     if compare:
         summary["comparison"] = compare_studies([folder, *compare])

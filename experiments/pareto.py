@@ -58,8 +58,15 @@ from flexsim.trajectory import Trajectory
 
 __all__ = ["DDQ_BOUNDS", "ELASTIC_SCALES", "FAMILIES", "LEVELS", "pareto", "pareto_front"]
 
-FAMILIES = ("elastic", "elastic_ddQ", "shaped", "elastic_shaped", "polynomial", "jerk_limited",
-            "toppra")  # fmt: skip
+FAMILIES = (
+    "elastic",
+    "elastic_ddQ",
+    "shaped",
+    "elastic_shaped",
+    "polynomial",
+    "jerk_limited",
+    "toppra",
+)
 #: factors on the paper's |Q_A| and |dQ_A| bounds (full run; quick: every other one)
 ELASTIC_SCALES = (0.7, 0.85, 1.0, 1.25, 1.6, 2.2)
 #: d2Q_A bounds of the elastic_shaped family [N m/s^2] (None: no bound)
@@ -90,11 +97,19 @@ def _excess(ctx: Context, traj: Trajectory) -> float:
     return max(dense_check(ctx.model, traj.z, PAPER_BOUNDS).values())
 
 
-def _plan(ctx: Context, case: str, opts: PlannerOptions, label: str,
-          warm: PlanResult | None = None) -> tuple[Trajectory, PlanResult | None]:  # fmt: skip
+def _plan(
+    ctx: Context, case: str, opts: PlannerOptions, label: str, warm: PlanResult | None = None
+) -> tuple[Trajectory, PlanResult | None]:
     """A sweep point's plan, from the plan cache under ``label`` when it is there."""
-    return cached_plan(ctx.model, case, opts, use_cache=ctx.use_cache, progress=ctx.progress,
-                       label=f"pareto-{_slug(label)}", warm_start=warm)  # fmt: skip
+    return cached_plan(
+        ctx.model,
+        case,
+        opts,
+        use_cache=ctx.use_cache,
+        progress=ctx.progress,
+        label=f"pareto-{_slug(label)}",
+        warm_start=warm,
+    )
 
 
 def _elastic(ctx: Context, kind: str, scales: tuple[float, ...]) -> Iterator[_Point]:
@@ -162,8 +177,7 @@ def _mode_aware(ctx: Context, kind: str) -> Iterator[_Point]:
     problem = next(p for p, k in PROBLEMS.items() if k == kind)
     rule = ModeAwareRule()
     opts = mode_aware_options(ctx.model, kind, PlannerOptions(N=ctx.grid), rule)
-    label = (f"SI +-{100 * rule.band:g} %, d2Q_A ramp {rule.ramp_periods:g} period "
-             "(mode-aware)")  # fmt: skip
+    label = f"SI +-{100 * rule.band:g} %, d2Q_A ramp {rule.ramp_periods:g} period (mode-aware)"
     traj, _ = _plan(ctx, f"{kind}_elastic", opts, f"{kind}-mode-aware")
     yield _Point(problem, "elastic_shaped", label, traj)
 
@@ -284,8 +298,9 @@ def answers(points: list[dict[str, Any]]) -> dict[str, Any]:
         for level in LEVELS:
             best = fastest(points, problem, level)
             # each family's fastest point that keeps the bounds, which need not be its fastest
-            keeping = fastest([p for p in points if p["bound_excess_pct"] <= BOUND_KEPT_PCT],
-                              problem, level)  # fmt: skip
+            keeping = fastest(
+                [p for p in points if p["bound_excess_pct"] <= BOUND_KEPT_PCT], problem, level
+            )
             keys = ("label", "t_e", "residual_vibration", "bound_excess_pct")
             entry: dict[str, Any] = {
                 "fastest_per_family": {f: {k: p[k] for k in keys} for f, p in best.items()},
@@ -337,30 +352,65 @@ def _figure(points: list[dict[str, Any]], quick: bool, grid: int) -> Any:
             for keeps in (True, False):
                 sel = [p for p in pts if (p["bound_excess_pct"] <= BOUND_KEPT_PCT) == keeps]
                 # filled: within the paper's bounds; hollow (faint for "x"): beyond them
-                style = ({"color": colors[fam]} if keeps or markers[fam] == "x" else
-                         {"facecolors": "none", "edgecolors": colors[fam]})  # fmt: skip
-                ax.scatter([p["t_e"] for p in sel], [p["residual_vibration"] for p in sel],
-                           marker=markers[fam], s=36, alpha=1.0 if keeps else 0.6, **style,
-                           label=fam.replace("_", " ") if first and keeps else None)  # fmt: skip
-        front = pareto_front([p for p in points if p["problem"] == problem
-                              and p["bound_excess_pct"] <= BOUND_KEPT_PCT])  # fmt: skip
-        ax.step([p["t_e"] for p in front], [p["residual_vibration"] for p in front], "k-",
-                where="post", lw=0.8, alpha=0.7,
-                label="Pareto front within the bounds" if first else None)  # fmt: skip
+                style = (
+                    {"color": colors[fam]}
+                    if keeps or markers[fam] == "x"
+                    else {"facecolors": "none", "edgecolors": colors[fam]}
+                )
+                ax.scatter(
+                    [p["t_e"] for p in sel],
+                    [p["residual_vibration"] for p in sel],
+                    marker=markers[fam],
+                    s=36,
+                    alpha=1.0 if keeps else 0.6,
+                    **style,
+                    label=fam.replace("_", " ") if first and keeps else None,
+                )
+        front = pareto_front(
+            [
+                p
+                for p in points
+                if p["problem"] == problem and p["bound_excess_pct"] <= BOUND_KEPT_PCT
+            ]
+        )
+        ax.step(
+            [p["t_e"] for p in front],
+            [p["residual_vibration"] for p in front],
+            "k-",
+            where="post",
+            lw=0.8,
+            alpha=0.7,
+            label="Pareto front within the bounds" if first else None,
+        )
         for p in points:
             if p["problem"] != problem:
                 continue
             # the notes point at their markers from beside them, not over them
             if p["mode_aware"]:
-                ax.annotate("mode-aware", (p["t_e"], p["residual_vibration"]), fontsize=8,
-                            xytext=(14, -16), textcoords="offset points",
-                            arrowprops={"arrowstyle": "-", "lw": 0.5})  # fmt: skip
+                ax.annotate(
+                    "mode-aware",
+                    (p["t_e"], p["residual_vibration"]),
+                    fontsize=8,
+                    xytext=(14, -16),
+                    textcoords="offset points",
+                    arrowprops={"arrowstyle": "-", "lw": 0.5},
+                )
             if p["family"] == "elastic" and p["label"].endswith("x1"):
-                ax.annotate("paper's bounds", (p["t_e"], p["residual_vibration"]), fontsize=8,
-                            xytext=(14, 10), textcoords="offset points",
-                            arrowprops={"arrowstyle": "-", "lw": 0.5})  # fmt: skip
-        ax.axhline(0.3, color="0.5", ls=":", lw=0.8,
-                   label="0.3 m/s$^2$ (vibration-free)" if first else None)  # fmt: skip
+                ax.annotate(
+                    "paper's bounds",
+                    (p["t_e"], p["residual_vibration"]),
+                    fontsize=8,
+                    xytext=(14, 10),
+                    textcoords="offset points",
+                    arrowprops={"arrowstyle": "-", "lw": 0.5},
+                )
+        ax.axhline(
+            0.3,
+            color="0.5",
+            ls=":",
+            lw=0.8,
+            label="0.3 m/s$^2$ (vibration-free)" if first else None,
+        )
         ax.set_yscale("log")
         ax.set_xlabel("motion time $t_e$ [s]")
         where = "along the path" if problem == "path" else "point to point"
@@ -369,9 +419,12 @@ def _figure(points: list[dict[str, Any]], quick: bool, grid: int) -> Any:
     axes[0].set_ylabel("residual vibration [m/s$^2$]")
     fig.legend(loc="lower center", ncol=5, fontsize=8, frameon=False)
     note = f"quick run, N = {grid}" if quick else f"N = {grid}"
-    fig.suptitle(f"Fig. 18: motion time against residual vibration (peak |a2 - a2,des| in the "
-                 f"0.5 s after the motion), AC on the MJCF robot ({note})\nfilled: within the "
-                 "paper's bounds, hollow: beyond them", fontsize=9)  # fmt: skip
+    fig.suptitle(
+        f"Fig. 18: motion time against residual vibration (peak |a2 - a2,des| in the "
+        f"0.5 s after the motion), AC on the MJCF robot ({note})\nfilled: within the "
+        "paper's bounds, hollow: beyond them",
+        fontsize=9,
+    )
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig
 
@@ -416,8 +469,11 @@ def _markdown(summary: dict[str, Any]) -> str:
             ranked = sorted(a["fastest_per_family"].items(), key=lambda kv: kv[1]["t_e"])
             fams = ", ".join(f"{f} {v['t_e']:.4f} s" for f, v in ranked)
             w = a.get("fastest_within_bounds")
-            within = (f"{a['fastest_family_within_bounds']} ({w['label']}, {w['t_e']:.4f} s)"
-                      if w else "none")  # fmt: skip
+            within = (
+                f"{a['fastest_family_within_bounds']} ({w['label']}, {w['t_e']:.4f} s)"
+                if w
+                else "none"
+            )
             text = (
                 f"- <= {level} m/s^2: fastest {a['fastest_family']}; within the paper's "
                 f"bounds {within} (fastest per family: {fams})"

@@ -72,20 +72,24 @@ def check_claims(
         if "residual_vibration_per_axis" in e:
             per = e["residual_vibration_per_axis"]
             i = int(np.argmax(per))
-            where = (f"; with the bounds the residual is largest on the TCP sensor's "
-                     f"{'xyz'[i]} axis ({per[i]:.3f} m/s^2; x / y / z "
-                     f"{' / '.join(f'{v:.3f}' for v in per)})")  # fmt: skip
-        out.append({
-            "claim": f"{kind.upper()}: much smaller vibration with the elastic bounds",
-            "holds": bool(rv >= MUCH_SMALLER and rms >= MUCH_SMALLER),
-            "evidence": (
-                f"residual vibration (peak in the {RESIDUAL_WINDOW} s hold) "
-                f"{e['residual_vibration']:.3f} with vs {n['residual_vibration']:.3f} m/s^2 "
-                f"without ({rv:.1f}x); RMS TCP-acceleration error {e['rms_tcp_acc_error']:.3f} "
-                f"vs {n['rms_tcp_acc_error']:.3f} m/s^2 ({rms:.1f}x); 'much' = >= "
-                f"{MUCH_SMALLER:g}x for both{where}"
-            ),
-        })  # fmt: skip
+            where = (
+                f"; with the bounds the residual is largest on the TCP sensor's "
+                f"{'xyz'[i]} axis ({per[i]:.3f} m/s^2; x / y / z "
+                f"{' / '.join(f'{v:.3f}' for v in per)})"
+            )
+        out.append(
+            {
+                "claim": f"{kind.upper()}: much smaller vibration with the elastic bounds",
+                "holds": bool(rv >= MUCH_SMALLER and rms >= MUCH_SMALLER),
+                "evidence": (
+                    f"residual vibration (peak in the {RESIDUAL_WINDOW} s hold) "
+                    f"{e['residual_vibration']:.3f} with vs {n['residual_vibration']:.3f} m/s^2 "
+                    f"without ({rv:.1f}x); RMS TCP-acceleration error {e['rms_tcp_acc_error']:.3f} "
+                    f"vs {n['rms_tcp_acc_error']:.3f} m/s^2 ({rms:.1f}x); 'much' = >= "
+                    f"{MUCH_SMALLER:g}x for both{where}"
+                ),
+            }
+        )
         for q in ("Q_A", "dQ_A"):
             we, ie = _worst(e[f"max_abs_{q}"], bounds[q])
             wn, i_n = _worst(n[f"max_abs_{q}"], bounds[q])
@@ -98,59 +102,76 @@ def check_claims(
                     "real robot's deviation from the reduced model (vibration and model "
                     "mismatch the feedback does not remove)"
                 )
-            out.append({
-                "claim": f"{kind.upper()}: |{q}| within its bound with the elastic bounds, "
-                         "above it without",
-                "holds": bool(within and wn > 1.0),
-                "evidence": (
-                    f"true max |{q}| / bound: with {100 * we:.1f} % (axis {ie + 1}), without "
-                    f"{100 * wn:.1f} % (axis {i_n + 1}); 'within' = <= {100 * WITHIN:.0f} %{why}"
-                ),
-            })  # fmt: skip
+            out.append(
+                {
+                    "claim": f"{kind.upper()}: |{q}| within its bound with the elastic bounds, "
+                    "above it without",
+                    "holds": bool(within and wn > 1.0),
+                    "evidence": (
+                        f"true max |{q}| / bound: with {100 * we:.1f} % (axis {ie + 1}), without "
+                        f"{100 * wn:.1f} % (axis {i_n + 1}); "
+                        f"'within' = <= {100 * WITHIN:.0f} %{why}"
+                    ),
+                }
+            )
     e, n = cases["pctom_elastic"], cases["pctom_none"]
     # eq. (34) takes one bending direction at a time; the tube's corner carries both (eq. 34'):
     # the claim holds only where both do
     eq34 = bool(e["max_sigma_b_ratio"] < 1.0 < n["max_sigma_b_ratio"])
     corner = bool(e["max_sigma_b_combined_ratio"] < 1.0)
-    verdict = {(True, True): "both hold", (True, False): "eq. (34) holds, the corner does not",
-               (False, True): "the corner holds, eq. (34) does not",
-               (False, False): "neither holds"}[(eq34, corner)]  # fmt: skip
-    out.append({
-        "claim": "PCTOM: sigma_b below sigma_max with the elastic bounds, above without "
-                 "(figs. 16/17), per bending direction (eq. 34) and at the tube corner (eq. 34')",
-        "holds": eq34 and corner,
-        "holds_eq34": eq34,
-        "holds_corner": corner,
-        "evidence": (
-            f"{verdict}. Max sigma_b / sigma_max of eq. (34), one bending direction at a time, "
-            f"from the beam moments: with {e['max_sigma_b_ratio']:.3f}, without "
-            f"{n['max_sigma_b_ratio']:.3f}; from the IMU-based Q_A (as the paper): with "
-            f"{e['max_sigma_b_ratio_est']:.3f}, without {n['max_sigma_b_ratio_est']:.3f}; at "
-            f"the tube corner, both directions together ((|M_in| + |M_out|) / W, eq. 34'): "
-            f"with {e['max_sigma_b_combined_ratio']:.3f}, without "
-            f"{n['max_sigma_b_combined_ratio']:.3f}"
-        ),
-    })  # fmt: skip
+    verdict = {
+        (True, True): "both hold",
+        (True, False): "eq. (34) holds, the corner does not",
+        (False, True): "the corner holds, eq. (34) does not",
+        (False, False): "neither holds",
+    }[(eq34, corner)]
+    out.append(
+        {
+            "claim": "PCTOM: sigma_b below sigma_max with the elastic bounds, above without "
+            "(figs. 16/17), per bending direction (eq. 34) and at the tube corner (eq. 34')",
+            "holds": eq34 and corner,
+            "holds_eq34": eq34,
+            "holds_corner": corner,
+            "evidence": (
+                f"{verdict}. Max sigma_b / sigma_max of eq. (34), one bending direction at a time, "
+                f"from the beam moments: with {e['max_sigma_b_ratio']:.3f}, without "
+                f"{n['max_sigma_b_ratio']:.3f}; from the IMU-based Q_A (as the paper): with "
+                f"{e['max_sigma_b_ratio_est']:.3f}, without {n['max_sigma_b_ratio_est']:.3f}; at "
+                f"the tube corner, both directions together ((|M_in| + |M_out|) / W, eq. 34'): "
+                f"with {e['max_sigma_b_combined_ratio']:.3f}, without "
+                f"{n['max_sigma_b_combined_ratio']:.3f}"
+            ),
+        }
+    )
     imp = improvement_pct(cases)
-    out.append({
-        "claim": f"PTPTOM faster than PCTOM by roughly the paper's {PAPER['improvement_pct']} %",
-        "holds": bool(abs(imp - PAPER["improvement_pct"]) <= IMPROVEMENT_TOLERANCE),
-        "evidence": (
-            f"t_e PCTOM {cases['pctom_elastic']['t_e']:.4f} s, PTPTOM "
-            f"{cases['ptptom_elastic']['t_e']:.4f} s: {imp:.1f} % faster (paper "
-            f"{PAPER['pctom_elastic']} / {PAPER['ptptom_elastic']} s, "
-            f"{PAPER['improvement_pct']} %); 'roughly' = within {IMPROVEMENT_TOLERANCE:g} points"
-        ),
-    })  # fmt: skip
+    out.append(
+        {
+            "claim": "PTPTOM faster than PCTOM by roughly the paper's "
+            f"{PAPER['improvement_pct']} %",
+            "holds": bool(abs(imp - PAPER["improvement_pct"]) <= IMPROVEMENT_TOLERANCE),
+            "evidence": (
+                f"t_e PCTOM {cases['pctom_elastic']['t_e']:.4f} s, PTPTOM "
+                f"{cases['ptptom_elastic']['t_e']:.4f} s: {imp:.1f} % faster (paper "
+                f"{PAPER['pctom_elastic']} / {PAPER['ptptom_elastic']} s, "
+                f"{PAPER['improvement_pct']} %); "
+                f"'roughly' = within {IMPROVEMENT_TOLERANCE:g} points"
+            ),
+        }
+    )
     return out
 
 
 #: the mode-aware plans' targets: residual vibration [m/s^2], its reduction against the plan
 #: without the elastic bounds, the time against the paper's elastic plan, the plan's own
 #: dense-sample excess over a bound [%], the true |dQ_A| over its bound
-MODE_AWARE_TARGETS = {"residual_vibration": 0.3, "reduction": 10.0, "time_ratio": 1.15,
-                      "plan_excess_pct": 0.5, "dQ_A_ratio": 1.2,
-                      "corner_ratio": 1.0}  # fmt: skip
+MODE_AWARE_TARGETS = {
+    "residual_vibration": 0.3,
+    "reduction": 10.0,
+    "time_ratio": 1.15,
+    "plan_excess_pct": 0.5,
+    "dQ_A_ratio": 1.2,
+    "corner_ratio": 1.0,
+}
 
 
 def check_mode_aware(
@@ -177,26 +198,30 @@ def check_mode_aware(
             "dQ_A_ratio": dq <= T["dQ_A_ratio"],
             "corner_ratio": ma["max_sigma_b_combined_ratio"] <= T["corner_ratio"],
         }
-        out.append({
-            "claim": f"{kind.upper()} mode-aware: residual vibration <= "
-                     f"{T['residual_vibration']} m/s^2 and >= {T['reduction']:g}x below the plan "
-                     f"without the elastic bounds, at <= {100 * (T['time_ratio'] - 1):.0f} % more "
-                     f"time than the elastic plan, its own samples within "
-                     f"{100 + T['plan_excess_pct']:g} % of every bound, the true |dQ_A| within "
-                     f"{100 * T['dQ_A_ratio']:.0f} %, the tube-corner stress (eq. 34') within "
-                     f"{T['corner_ratio']:g} sigma_max",
-            "holds": all(checks.values()),
-            "checks": checks,
-            "evidence": (
-                f"residual vibration {rv:.3f} m/s^2 ({red:.1f}x below {n['residual_vibration']:.3f}"
-                f" without the bounds, elastic plan {e['residual_vibration']:.3f}); t_e "
-                f"{ma['t_e']:.4f} s, {100 * (time_ratio - 1):+.1f} % against the elastic plan's "
-                f"{e['t_e']:.4f} s; worst dense-sample excess {excess:+.3f} % of a bound; true "
-                f"max |dQ_A| {100 * dq:.0f} % of its bound (axis {axis + 1}); corner stress "
-                f"{ma['max_sigma_b_combined_ratio']:.3f} sigma_max (eq. 34 per direction "
-                f"{ma['max_sigma_b_ratio']:.3f})"
-            ),
-        })  # fmt: skip
+        out.append(
+            {
+                "claim": f"{kind.upper()} mode-aware: residual vibration <= "
+                f"{T['residual_vibration']} m/s^2 and >= {T['reduction']:g}x below the plan "
+                f"without the elastic bounds, at <= {100 * (T['time_ratio'] - 1):.0f} % more "
+                f"time than the elastic plan, its own samples within "
+                f"{100 + T['plan_excess_pct']:g} % of every bound, the true |dQ_A| within "
+                f"{100 * T['dQ_A_ratio']:.0f} %, the tube-corner stress (eq. 34') within "
+                f"{T['corner_ratio']:g} sigma_max",
+                "holds": all(checks.values()),
+                "checks": checks,
+                "evidence": (
+                    f"residual vibration {rv:.3f} m/s^2 ({red:.1f}x below "
+                    f"{n['residual_vibration']:.3f}"
+                    f" without the bounds, elastic plan {e['residual_vibration']:.3f}); t_e "
+                    f"{ma['t_e']:.4f} s, {100 * (time_ratio - 1):+.1f} % against the elastic "
+                    "plan's "
+                    f"{e['t_e']:.4f} s; worst dense-sample excess {excess:+.3f} % of a bound; true "
+                    f"max |dQ_A| {100 * dq:.0f} % of its bound (axis {axis + 1}); corner stress "
+                    f"{ma['max_sigma_b_combined_ratio']:.3f} sigma_max (eq. 34 per direction "
+                    f"{ma['max_sigma_b_ratio']:.3f})"
+                ),
+            }
+        )
     return out
 
 
@@ -289,8 +314,9 @@ def _markdown(summary: dict[str, Any]) -> str:
         "",
     ]
     for cl in summary["claims"]:
-        lines.append(f"- **{'holds' if cl['holds'] else 'does not hold'}**: {cl['claim']}. "
-                     f"{cl['evidence']}.")  # fmt: skip
+        lines.append(
+            f"- **{'holds' if cl['holds'] else 'does not hold'}**: {cl['claim']}. {cl['evidence']}."
+        )
     if summary.get("mode_aware"):
         lines += [
             "",
@@ -321,8 +347,10 @@ def _drop_other_summary(ctx: Context, config: dict[str, Any]) -> None:
     if was != config:
         for f in (old, ctx.out / "summary.md"):
             f.unlink(missing_ok=True)
-        ctx.say(f"{ctx.out} held a reproduce of another configuration ({was}): its summary is "
-                "removed, this run writes every figure again")  # fmt: skip
+        ctx.say(
+            f"{ctx.out} held a reproduce of another configuration ({was}): its summary is "
+            "removed, this run writes every figure again"
+        )
 
 
 def reproduce(ctx: Context) -> dict[str, Any]:
@@ -378,8 +406,10 @@ def _reproduce(ctx: Context) -> dict[str, Any]:
     ids = {m: json.loads((ctx.out / m / "summary.json").read_text()).get("run_id") for m in modules}
     stale = [m for m, run_id in ids.items() if run_id != ctx.run_id]
     if stale:  # another process wrote into the folder meanwhile
-        raise InputError(f"{ctx.out}: {', '.join(stale)} were written by another run while "
-                           "this one ran; run again into a folder of its own")  # fmt: skip
+        raise InputError(
+            f"{ctx.out}: {', '.join(stale)} were written by another run while "
+            "this one ran; run again into a folder of its own"
+        )
     ctx.write_summary(ctx.out, summary)
     atomic_write_text(ctx.out / "summary.md", _markdown(summary))
     ctx.say(f"wrote {ctx.out / 'summary.md'} and summary.json ({summary['wall_s']:.0f} s)")

@@ -125,8 +125,10 @@ def check_scheduler(address: str, security: Any, say: Callable[[str], None]) -> 
     except ValueError:
         port = -1
     if not u.hostname or port is None or not 0 < port < 65536:
-        raise InputError(f"scheduler address {address!r} must be {u.scheme}://host:port with a "
-                         "host and a port in 1-65535")  # fmt: skip
+        raise InputError(
+            f"scheduler address {address!r} must be {u.scheme}://host:port with a "
+            "host and a port in 1-65535"
+        )
     if u.scheme == "tls" and security is None:
         raise InputError(
             f"a tls:// scheduler needs --tls-ca-file, --tls-cert and --tls-key ({address})"
@@ -166,8 +168,10 @@ def execute(
         try:
             client = Client(scheduler, security=security, timeout=connect_timeout)
         except (OSError, TimeoutError) as e:
-            raise OSError(f"no Dask scheduler answered at {scheduler} within "
-                          f"{connect_timeout:g} s ({type(e).__name__}: {e})") from None  # fmt: skip
+            raise OSError(
+                f"no Dask scheduler answered at {scheduler} within "
+                f"{connect_timeout:g} s ({type(e).__name__}: {e})"
+            ) from None
         with client:
             scattered = client.scatter(shared, broadcast=True)
             futures = {client.submit(fn, t, scattered, pure=False): t for t in tasks}

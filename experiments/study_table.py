@@ -70,16 +70,22 @@ def read_rows(
     rows = []
     for line, r in enumerate(reader, start=2):
         if None in r.values() or None in r:
-            raise StudyTableError(f"study table {path}, line {line}: {len(r)} fields, the header "
-                                  f"has {len(reader.fieldnames or [])}")  # fmt: skip
+            raise StudyTableError(
+                f"study table {path}, line {line}: {len(r)} fields, the header "
+                f"has {len(reader.fieldnames or [])}"
+            )
         if cases is not None and r.get("case") not in cases:
-            raise StudyTableError(f"study table {path}, line {line}: case {r.get('case')!r} is not "
-                                  f"one of {list(cases)}")  # fmt: skip
+            raise StudyTableError(
+                f"study table {path}, line {line}: case {r.get('case')!r} is not "
+                f"one of {list(cases)}"
+            )
         if samples is not None:
             s = r.get("sample", "")
             if not s.isdigit() or int(s) >= samples:
-                raise StudyTableError(f"study table {path}, line {line}: sample {s!r} is not an "
-                                      f"integer in [0, {samples})")  # fmt: skip
+                raise StudyTableError(
+                    f"study table {path}, line {line}: sample {s!r} is not an "
+                    f"integer in [0, {samples})"
+                )
         rows.append(r)
     return rows
 

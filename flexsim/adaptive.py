@@ -108,8 +108,10 @@ class AdaptOptions:
         if self.family_step is not None and not (
             math.isfinite(self.family_step) and self.family_step > 0
         ):
-            raise InputError(f"adaptation family_step must be a finite mass > 0 kg or None, got "
-                             f"{self.family_step}")  # fmt: skip
+            raise InputError(
+                f"adaptation family_step must be a finite mass > 0 kg or None, got "
+                f"{self.family_step}"
+            )
         if not (self.elastic_margin_per_kg >= 0 and 0 <= self.elastic_margin_max < 0.5):
             raise InputError(
                 f"elastic margins must be >= 0 and < 0.5, got "
@@ -196,8 +198,10 @@ class PayloadAdapter:
         nominal = self.law.model
         t0 = time.perf_counter()
         if self.replans and self.family is not None:
-            how = ("planned again by its mode-aware rule from the mode-aware plan family "
-                   "(flexsim.mode_aware_family)")  # fmt: skip
+            how = (
+                "planned again by its mode-aware rule from the mode-aware plan family "
+                "(flexsim.mode_aware_family)"
+            )
         elif self.replans:
             how = "planned again by its mode-aware rule (flexsim.mode_aware)"
         elif self.family is not None:
@@ -211,16 +215,23 @@ class PayloadAdapter:
             tol = 0.01 if self.options.identify_offset else 0.0
             est = identify_payload(nominal, q_M, dq_M, u_motor, cycle, com_tolerance=tol)
         except IdentificationError as e:
-            record.update(identify_s=time.perf_counter() - t0, reason=str(e), held=False,
-                          payload_identified_kg=None, payload_sigma_kg=None)  # fmt: skip
+            record.update(
+                identify_s=time.perf_counter() - t0,
+                reason=str(e),
+                held=False,
+                payload_identified_kg=None,
+                payload_sigma_kg=None,
+            )
             return Adaptation(None, None, record)
         t1 = time.perf_counter()
         record.update(est.as_dict(), identify_s=t1 - t0)
         rated = float(nominal.params.payload_max_mass)
         model = nominal.with_payload(min(est.mass, rated), est.com_offset)
         if est.mass > rated + 3 * est.mass_sigma:
-            record["reason"] = (f"identified payload {est.mass:.3f} +- {est.mass_sigma:.3f} kg "
-                                f"is beyond the robot's rated {rated:g} kg")  # fmt: skip
+            record["reason"] = (
+                f"identified payload {est.mass:.3f} +- {est.mass_sigma:.3f} kg "
+                f"is beyond the robot's rated {rated:g} kg"
+            )
             record["replan_s"] = 0.0
             return self._hold(model, est.mass, record, t1)
         plan: Retimed | None = None
@@ -244,8 +255,13 @@ class PayloadAdapter:
                     record["reason"] = f"re-plan failed: {e}"
         for margin in dict.fromkeys((wanted, 0.0)) if new is None and plan is None else ():
             try:
-                plan = retime(model, self.trajectory, max_stretch=o.max_stretch,
-                              elastic_margin=margin, allow_shaped=self.replans)  # fmt: skip
+                plan = retime(
+                    model,
+                    self.trajectory,
+                    max_stretch=o.max_stretch,
+                    elastic_margin=margin,
+                    allow_shaped=self.replans,
+                )
                 record["elastic_margin"] = margin
                 if self.replans:  # the safe fallback: the shaper detuned by the stretch
                     record["replan"] = "re-timed plan (the mode-aware re-plan failed)"
@@ -265,9 +281,12 @@ class PayloadAdapter:
         record["replan_s"] = t2 - t1
         if plan is not None:
             new = plan.trajectory
-            record.update(stretch=new.duration / self.trajectory.duration,
-                          retime_stretch=plan.stretch, bounds_lifted=plan.lifted,
-                          worst_bound_pct=plan.worst_pct)  # fmt: skip
+            record.update(
+                stretch=new.duration / self.trajectory.duration,
+                retime_stretch=plan.stretch,
+                bounds_lifted=plan.lifted,
+                worst_bound_pct=plan.worst_pct,
+            )
         else:
             assert new is not None
             record["stretch"] = new.duration / self.trajectory.duration
@@ -282,12 +301,17 @@ class PayloadAdapter:
         gains = design_gains(model)
         if base.name == "pd":
             gains = gains.without_torque_feedback()
-        return ControlLaw(name=base.name, model=model, gains=gains,
-                          masses=fit_lumped_masses(model), dQ_filter=base.dQ_filter,
-                          gravity_compensation=base.gravity_compensation,
-                          torque_reference=base.torque_reference,
-                          elbow_cutoff_hz=base.elbow_cutoff_hz,
-                          info={**base.info, "adapted_payload_kg": mass})  # fmt: skip
+        return ControlLaw(
+            name=base.name,
+            model=model,
+            gains=gains,
+            masses=fit_lumped_masses(model),
+            dQ_filter=base.dQ_filter,
+            gravity_compensation=base.gravity_compensation,
+            torque_reference=base.torque_reference,
+            elbow_cutoff_hz=base.elbow_cutoff_hz,
+            info={**base.info, "adapted_payload_kg": mass},
+        )
 
     def _hold(
         self, model: ReducedModel, mass: float, record: dict[str, Any], t2: float
@@ -317,8 +341,9 @@ class PayloadAdapter:
             except InfeasibleProblemError as e:
                 record["reason"] = f"plan family: {e}"
                 continue
-            record.update(elastic_margin=margin, family_payloads_kg=plan.trajectory.meta[
-                "family"]["payloads"])  # fmt: skip
+            record.update(
+                elastic_margin=margin, family_payloads_kg=plan.trajectory.meta["family"]["payloads"]
+            )
             return plan
         return None
 

@@ -83,8 +83,9 @@ def _private(sub: str, why: str) -> Path:
     unsafe or read-only (warned once per folder and reason), removed when the process exits."""
     folder = Path(tempfile.mkdtemp(prefix=f"flexsim-{sub or 'cache'}-"))
     atexit.register(shutil.rmtree, folder, ignore_errors=True)
-    log.warning("%s: using the private folder %s for this run instead (removed when it ends)",
-                why, folder)  # fmt: skip
+    log.warning(
+        "%s: using the private folder %s for this run instead (removed when it ends)", why, folder
+    )
     return folder
 
 

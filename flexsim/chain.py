@@ -129,15 +129,17 @@ class PlanChain:
 
     def __post_init__(self) -> None:
         if self.variable not in CHAIN_VARIABLES:
-            raise InputError(f"chain variable must be one of {CHAIN_VARIABLES}, "
-                             f"got {self.variable!r}")  # fmt: skip
+            raise InputError(
+                f"chain variable must be one of {CHAIN_VARIABLES}, got {self.variable!r}"
+            )
         d = self.spline.nodes.shape[2]
         if self.variable == "q_A" and d != 3:
             raise InputError(f"a q_A chain has 3 components, got {d}")
         line_shape = None if self.line is None else np.shape(self.line)
         if self.variable == "sigma" and (d != 1 or line_shape != (2, 3)):
-            raise InputError(f"a sigma chain has 1 component and a line (2, 3), got {d} and "
-                             f"{line_shape}")  # fmt: skip
+            raise InputError(
+                f"a sigma chain has 1 component and a line (2, 3), got {d} and {line_shape}"
+            )
 
     @property
     def t_grid(self) -> FloatArray:

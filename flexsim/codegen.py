@@ -261,8 +261,10 @@ def compile_functions(
     cc = _compiler()
     if not enabled or cc is None:
         if enabled:
-            log.warning("no C compiler found: %s run in CasADi's virtual machine",
-                        ", ".join(f.name() for f in fs))  # fmt: skip
+            log.warning(
+                "no C compiler found: %s run in CasADi's virtual machine",
+                ", ".join(f.name() for f in fs),
+            )
         return {f.name(): f for f in fs}
     name = fs[0].name()
     src = generated_source(fs)
@@ -295,8 +297,10 @@ def _report_failed(target: Path) -> None:
     """Say once per run that a library stays at -O0 because its -O1 compile kept failing."""
     n = _failures(target)
     if n >= BACKGROUND_ATTEMPTS:
-        _say_once(f"the -O1 compile of {target.name} failed {n} times: the -O0 library is used "
-                  f"(1.3-2x slower); `flexsim cache clear --codegen` tries again")  # fmt: skip
+        _say_once(
+            f"the -O1 compile of {target.name} failed {n} times: the -O0 library is used "
+            f"(1.3-2x slower); `flexsim cache clear --codegen` tries again"
+        )
 
 
 @functools.cache
@@ -336,20 +340,32 @@ def compile_in_background(src: str | Path, target: Path, opt: str = "-O1") -> bo
         return compile_in_background(pending, target, opt)
     os.close(fd)
     q = shlex.quote
-    job = (f"{q(sys.executable)} -m flexsim.compile_job {q(cc)} {q(opt)} {q(str(pending))} "
-           f"{q(str(target))} {q(str(lock))}")  # fmt: skip
+    job = (
+        f"{q(sys.executable)} -m flexsim.compile_job {q(cc)} {q(opt)} {q(str(pending))} "
+        f"{q(str(target))} {q(str(lock))}"
+    )
     nice = "nice -n 10 " if shutil.which("nice") else ""
     # the shell starts the job in the background and exits at once (nothing for this process
     # to wait for), printing the job's pid for the lock file (`flexsim cache info` reads it)
     started = subprocess.run(
         ["sh", "-c", f"({nice}{job}) </dev/null >/dev/null 2>&1 & echo $!"],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     lock.write_text(started.stdout.strip() + "\n")
     again = f", attempt {tries + 1} of {BACKGROUND_ATTEMPTS}" if tries else ""
-    log.info("compiling %s %s in the background (pid %s, up to %s of memory%s; `flexsim cache "
-             "info` shows it, %s=0 turns this off)", target.name, opt, started.stdout.strip(),
-             BACKGROUND_MEMORY, again, OPT_ENV, extra={"notice": True})  # fmt: skip
+    log.info(
+        "compiling %s %s in the background (pid %s, up to %s of memory%s; `flexsim cache "
+        "info` shows it, %s=0 turns this off)",
+        target.name,
+        opt,
+        started.stdout.strip(),
+        BACKGROUND_MEMORY,
+        again,
+        OPT_ENV,
+        extra={"notice": True},
+    )
     return True
 
 
@@ -386,25 +402,38 @@ def compile_library(
     job = f"{name} ({opt})"
     # a long compile is shown as a bar over its estimated time (flexsim.cli.report)
     bar = {"eta_s": eta, "job": job} if eta > 2 else {}
-    log.info("compiling %s%s with %s %s; cached in %s", name, f" ({what})" if what else "",
-             cc, opt, lib.parent, extra=bar)  # fmt: skip
+    log.info(
+        "compiling %s%s with %s %s; cached in %s",
+        name,
+        f" ({what})" if what else "",
+        cc,
+        opt,
+        lib.parent,
+        extra=bar,
+    )
     try:
         clean_stale(lib.parent)  # build folders of killed compiles
-        with tempfile.TemporaryDirectory(dir=lib.parent, prefix=temp_prefix(lib.name),
-                                         suffix=".build") as tmp:  # fmt: skip
+        with tempfile.TemporaryDirectory(
+            dir=lib.parent, prefix=temp_prefix(lib.name), suffix=".build"
+        ) as tmp:
             c_file = Path(tmp, f"{name}.c")
             c_file.write_text(src)
             out = Path(tmp, lib.name)
-            res = subprocess.run([cc, *flags, str(c_file), "-o", str(out), "-lm"],
-                                 capture_output=True, text=True)  # fmt: skip
+            res = subprocess.run(
+                [cc, *flags, str(c_file), "-o", str(out), "-lm"], capture_output=True, text=True
+            )
             if res.returncode != 0:
                 log.warning("compiling %s failed: %s", name, res.stderr[-2000:])
                 return None
             write_checksum(lib, content=out)
             os.replace(out, lib)
     except OSError as e:  # the compiler missing (CC names nothing), a full or read-only disk
-        log.warning("compiling %s with %s failed (%s): running without compiled code", name, cc,
-                    e.strerror or e)  # fmt: skip
+        log.warning(
+            "compiling %s with %s failed (%s): running without compiled code",
+            name,
+            cc,
+            e.strerror or e,
+        )
         return None
     finally:
         log.info("compiled %s", job, extra={"job_done": job})
@@ -500,9 +529,11 @@ class BoundFunction:
             or array.shape != (self.f.size1_out(j),)
             or not (array.flags["C_CONTIGUOUS"])
         ):
-            raise InputError(f"{self.f.name()}: output {j} needs a contiguous float64 array "
-                             f"of shape ({self.f.size1_out(j)},), got {array.dtype} "
-                             f"{array.shape}")  # fmt: skip
+            raise InputError(
+                f"{self.f.name()}: output {j} needs a contiguous float64 array "
+                f"of shape ({self.f.size1_out(j)},), got {array.dtype} "
+                f"{array.shape}"
+            )
         self.outputs[j] = array
         self._buf.set_res(j, memoryview(array))  # type: ignore[call-arg, arg-type]
 

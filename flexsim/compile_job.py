@@ -37,8 +37,9 @@ def main(argv: list[str]) -> int:
     # killed by `kill` (not -9): record the failure so that a later run retries
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(fail("terminated")))
     try:
-        res = subprocess.run([cc, opt, *CFLAGS, str(src), "-o", str(tmp), "-lm"],
-                             capture_output=True, text=True)  # fmt: skip
+        res = subprocess.run(
+            [cc, opt, *CFLAGS, str(src), "-o", str(tmp), "-lm"], capture_output=True, text=True
+        )
     except OSError as e:
         return fail(f"{cc}: {e.strerror or e}")
     if res.returncode != 0:

@@ -113,10 +113,31 @@ class _Loop(ctypes.Structure):
     _fields_ = [  # the order of flexsim_loop
         *((n, _P) for n in ("model", "data", "step", "forward")),
         *((n, _LL) for n in ("substeps", "delay", "nx", "nv", "nq")),
-        *((n, _P) for n in ("R", "noise", "y0", "y", "r", "gains", "xf", "ctrl", "log",
-                            "xf_next", "sensordata", "spring", "tcp", "qpos",
-                            "S", "L", "P", "TCP", "Q")),
-    ]  # fmt: skip
+        *(
+            (n, _P)
+            for n in (
+                "R",
+                "noise",
+                "y0",
+                "y",
+                "r",
+                "gains",
+                "xf",
+                "ctrl",
+                "log",
+                "xf_next",
+                "sensordata",
+                "spring",
+                "tcp",
+                "qpos",
+                "S",
+                "L",
+                "P",
+                "TCP",
+                "Q",
+            )
+        ),
+    ]
 
 
 def _mujoco_functions() -> tuple[int, int]:
@@ -182,8 +203,10 @@ def _ptr(a: FloatArray | None, keep: list[Any], shape: tuple[int, ...] | None = 
     if a is None:
         return None
     if a.dtype != np.float64 or not a.flags["C_CONTIGUOUS"] or (shape and a.shape != shape):
-        raise InputError(f"compiled loop: need a C-contiguous float64 array of shape {shape}, "
-                         f"got {a.dtype} {a.shape}")  # fmt: skip
+        raise InputError(
+            f"compiled loop: need a C-contiguous float64 array of shape {shape}, "
+            f"got {a.dtype} {a.shape}"
+        )
     keep.append(a)
     return int(a.ctypes.data)
 

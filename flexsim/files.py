@@ -46,11 +46,14 @@ def _raw(p: Path, what: str, error: type[ValueError], limit: int = MAX_TEXT_BYTE
     if stat.S_ISDIR(st.st_mode):
         raise error(f"{what} file {p} is a directory")
     if not stat.S_ISREG(st.st_mode):
-        raise error(f"{what} file {p} is not a regular file (a pipe, a socket or a device); "
-                    "give a file")  # fmt: skip
+        raise error(
+            f"{what} file {p} is not a regular file (a pipe, a socket or a device); give a file"
+        )
     if st.st_size > limit:
-        raise error(f"{what} file {p} has {st.st_size:,} bytes, more than the {limit:,} a "
-                    f"{what} file may have")  # fmt: skip
+        raise error(
+            f"{what} file {p} has {st.st_size:,} bytes, more than the {limit:,} a "
+            f"{what} file may have"
+        )
     try:
         return p.read_bytes()
     except OSError as e:
@@ -66,8 +69,10 @@ def _check_members(p: Path, what: str, error: type[ValueError], max_rows: int | 
         infos = z.infolist()
         total = sum(i.file_size for i in infos)
         if total > MAX_NPZ_BYTES:
-            raise error(f"{what} file {p} inflates to {total:,} bytes, more than the "
-                        f"{MAX_NPZ_BYTES:,} a {what} file may hold")  # fmt: skip
+            raise error(
+                f"{what} file {p} inflates to {total:,} bytes, more than the "
+                f"{MAX_NPZ_BYTES:,} a {what} file may hold"
+            )
         for info in infos:
             with z.open(info) as f:
                 fmt = np.lib.format
@@ -79,11 +84,15 @@ def _check_members(p: Path, what: str, error: type[ValueError], max_rows: int | 
                 continue  # refused by the reader, with its own message
             name = info.filename.removesuffix(".npy")
             if need > info.file_size:
-                raise error(f"{what} file {p}: member '{name}' claims shape {shape} of {dtype} "
-                            f"({need:,} bytes) but holds {info.file_size:,}")  # fmt: skip
+                raise error(
+                    f"{what} file {p}: member '{name}' claims shape {shape} of {dtype} "
+                    f"({need:,} bytes) but holds {info.file_size:,}"
+                )
             if max_rows is not None and shape and shape[0] > max_rows:
-                raise error(f"{what} file {p}: member '{name}' has {shape[0]:,} rows, more than "
-                            f"the {max_rows:,} a {what} may have")  # fmt: skip
+                raise error(
+                    f"{what} file {p}: member '{name}' has {shape[0]:,} rows, more than "
+                    f"the {max_rows:,} a {what} may have"
+                )
 
 
 def read_npz(
@@ -159,8 +168,9 @@ def read_json(p: Path, what: str, error: type[ValueError]) -> Any:
     except UnicodeDecodeError as e:
         raise error(f"{what} file {p} is not UTF-8 text (byte {e.start})") from None
     except json.JSONDecodeError as e:
-        raise error(f"{what} file {p} is not valid JSON: {e.msg} (line {e.lineno}, column "
-                    f"{e.colno})") from None  # fmt: skip
+        raise error(
+            f"{what} file {p} is not valid JSON: {e.msg} (line {e.lineno}, column {e.colno})"
+        ) from None
 
 
 def check_output_file(
@@ -182,12 +192,16 @@ def check_output_file(
     target = p.resolve()
     for src in inputs:
         if Path(src).resolve() == target:
-            raise InputError(f"{what} {p} is the command's input {src}: writing it would "
-                             "replace the input; give another file name")  # fmt: skip
+            raise InputError(
+                f"{what} {p} is the command's input {src}: writing it would "
+                "replace the input; give another file name"
+            )
     cache = cache_root().resolve()
     if target.is_relative_to(cache):
-        raise InputError(f"{what} {p} is inside flexsim's cache ({cache}), whose files only "
-                         "flexsim writes; give a file outside it")  # fmt: skip
+        raise InputError(
+            f"{what} {p} is inside flexsim's cache ({cache}), whose files only "
+            "flexsim writes; give a file outside it"
+        )
     parent = p.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent

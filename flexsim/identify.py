@@ -148,8 +148,15 @@ def _dalembert_load(robot: Robot, data: mujoco.MjData, axis: int, acc: float) ->
         mujoco.mj_jacBodyCom(m, data, jacp, jacr, b)
         R = data.ximat[b].reshape(3, 3)
         inertia = R @ np.diag(m.body_inertia[b]) @ R.T
-        mujoco.mj_applyFT(m, data, m.body_mass[b] * acc * jacp[:, dof],
-                          inertia @ (acc * jacr[:, dof]), data.xipos[b], b, out)  # fmt: skip
+        mujoco.mj_applyFT(
+            m,
+            data,
+            m.body_mass[b] * acc * jacp[:, dof],
+            inertia @ (acc * jacr[:, dof]),
+            data.xipos[b],
+            b,
+            out,
+        )
     return out
 
 
@@ -207,9 +214,7 @@ def _match_modes(
     mac_best = np.zeros(3)
     for k in range(len(f_mjcf)):
         v = V_mjcf[:, k]
-        macs = np.array([
-            (u @ M_A @ v) ** 2 / ((u @ M_A @ u) * (v @ M_A @ v)) for u in V_red.T
-        ])  # fmt: skip
+        macs = np.array([(u @ M_A @ v) ** 2 / ((u @ M_A @ u) * (v @ M_A @ v)) for u in V_red.T])
         macs[~np.isnan(matched)] = -1.0
         j = int(np.argmax(macs))
         if macs[j] > 0.5:
@@ -284,14 +289,30 @@ def identify(
     ):
         f_red, U = _reduced_modes(reduced, K_mean, q_A, M_A)
         matched, mac = _match_modes(f_mjcf, Lq, U, M_A)
-        checks.append(PoseCheck(
-            sigma=float(s), q_M=q_M, q_A=q_A, K=K_pose, eig_mjcf_hz=f_mjcf,
-            eig_reduced_hz=f_red, eig_matched_mjcf_hz=matched, mac=mac,
-            axis1_mode=int(np.argmax(np.abs(U[0]))), gravity_mjcf=Q_A,
-            gravity_reduced=-reduced.gravity_torque(q_A),
-        ))  # fmt: skip
-    return Identification(K_mean, K_static, np.array(K11), spread, tuple(checks),
-                          robot.options.segments, params.robot_digest())  # fmt: skip
+        checks.append(
+            PoseCheck(
+                sigma=float(s),
+                q_M=q_M,
+                q_A=q_A,
+                K=K_pose,
+                eig_mjcf_hz=f_mjcf,
+                eig_reduced_hz=f_red,
+                eig_matched_mjcf_hz=matched,
+                mac=mac,
+                axis1_mode=int(np.argmax(np.abs(U[0]))),
+                gravity_mjcf=Q_A,
+                gravity_reduced=-reduced.gravity_torque(q_A),
+            )
+        )
+    return Identification(
+        K_mean,
+        K_static,
+        np.array(K11),
+        spread,
+        tuple(checks),
+        robot.options.segments,
+        params.robot_digest(),
+    )
 
 
 def write_reduced_toml(result: Identification, path: str | os.PathLike[str] | None = None) -> Path:

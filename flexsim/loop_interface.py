@@ -69,13 +69,15 @@ class Layout:
 
 #: the sensors of a plant at one cycle, link side; accelerometers in their sensor frames with
 #: gravity (they read +g at rest): the MJCF robot's sensordata in this order
-SAMPLE = Layout("sample", (("q_M", 3), ("dq_M", 3), ("a1", 3), ("a2", 3), ("gyro1", 3),
-                           ("gyro2", 3)))  # fmt: skip
+SAMPLE = Layout(
+    "sample", (("q_M", 3), ("dq_M", 3), ("a1", 3), ("a2", 3), ("gyro1", 3), ("gyro2", 3))
+)
 #: what the controller reads of a sample (the gyros are logged, not used)
 MEASUREMENT = Layout("measurement", SAMPLE.fields[:4])
 #: a reference row: motor angle and speed, joint torque and its rate, the feed-forward (link side)
-REFERENCE = Layout("reference", (("q_ref", 3), ("dq_ref", 3), ("Q_A_ref", 3), ("dQ_A_ref", 3),
-                                 ("u_ref", 3)))  # fmt: skip
+REFERENCE = Layout(
+    "reference", (("q_ref", 3), ("dq_ref", 3), ("Q_A_ref", 3), ("dQ_A_ref", 3), ("u_ref", 3))
+)
 #: the diagonal gains of eq. (17)
 #: the controller's runtime parameters: the gains of eq. (17) and the lumped masses m_2, m_3 of
 #: eq. (20), so a re-armed controller (another payload) runs the same compiled code

@@ -198,17 +198,34 @@ def add_beam(
             for kind, axis, k, names in specs:
                 jn = f"{name}_{kind}{j - 1}"
                 body.add_joint(
-                    name=jn, type=_HINGE, axis=list(axis), stiffness=[k, 0.0, 0.0],
+                    name=jn,
+                    type=_HINGE,
+                    axis=list(axis),
+                    stiffness=[k, 0.0, 0.0],
                     damping=[beta * k, 0.0, 0.0],
-                )  # fmt: skip
+                )
                 names.append(jn)
         body.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_BOX, size=[lp / 2.0, half, half], pos=[lp / 2.0, 0, 0],
-            rgba=list(rgba), contype=0, conaffinity=0, mass=0.0, group=1,
-        )  # fmt: skip
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[lp / 2.0, half, half],
+            pos=[lp / 2.0, 0, 0],
+            rgba=list(rgba),
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+            group=1,
+        )
         x0 = lp  # the next piece starts at this one's end (its frame is at the hinge)
-    info = BeamInfo(name, length, segments, node_x.astype(float), tuple(bend_y),
-                    tuple(bend_z), tuple(twist), tuple(bodies))  # fmt: skip
+    info = BeamInfo(
+        name,
+        length,
+        segments,
+        node_x.astype(float),
+        tuple(bend_y),
+        tuple(bend_z),
+        tuple(twist),
+        tuple(bodies),
+    )
     return body, piece_len[-1], info
 
 
@@ -222,8 +239,9 @@ def _rigid(body: Any, mass: float, com: Any, inertia: Any) -> None:
 def _add_rotor(parent: Any, i: int, axis: tuple[float, ...], armature: float) -> Any:
     rotor = parent.add_body(name=f"rotor{i}", pos=[0.0, 0.0, 0.0])
     _rigid(rotor, ROTOR_BODY_MASS, [0, 0, 0], [ROTOR_BODY_INERTIA] * 3)
-    rotor.add_joint(name=f"motor{i}", type=_HINGE, axis=list(axis),
-                    armature=armature - ROTOR_BODY_INERTIA)  # fmt: skip
+    rotor.add_joint(
+        name=f"motor{i}", type=_HINGE, axis=list(axis), armature=armature - ROTOR_BODY_INERTIA
+    )
     return rotor
 
 
@@ -254,64 +272,126 @@ def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec
     b = p.bodies
     world = spec.worldbody
     world.add_light(pos=[0.5, 0.0, 3.0], dir=[0.0, 0.0, -1.0])
-    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -1.2],
-                   rgba=[0.9, 0.9, 0.9, 1], contype=0, conaffinity=0)  # fmt: skip
+    world.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[3, 3, 0.1],
+        pos=[0, 0, -1.2],
+        rgba=[0.9, 0.9, 0.9, 1],
+        contype=0,
+        conaffinity=0,
+    )
     pedestal = [float(p.shoulder[0]), float(p.shoulder[1]), float(p.shoulder[2]) - 0.6]
-    world.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.08, 0.6], pos=pedestal,
-                   rgba=[0.3, 0.3, 0.35, 1], contype=0, conaffinity=0)  # fmt: skip
+    world.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.08, 0.6],
+        pos=pedestal,
+        rgba=[0.3, 0.3, 0.35, 1],
+        contype=0,
+        conaffinity=0,
+    )
     base = world.add_body(name="base", pos=[float(x) for x in p.shoulder])
 
     # axis 1: rotor in the (fixed) base, gear spring, shoulder housing (carries motor 2)
     r1 = _add_rotor(base, 1, AXIS_Z, float(J[0]))
     shoulder = r1.add_body(name="shoulder_housing")
     shoulder.add_joint(type=_HINGE, **_gear_joint(p, 1, AXIS_Z))
-    _rigid(shoulder, b.shoulder_housing.mass - ROTOR_BODY_MASS, b.shoulder_housing.com,
-           b.shoulder_housing.inertia)  # fmt: skip
-    shoulder.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.07, 0.06],
-                      quat=[0.7071068, 0.7071068, 0, 0], rgba=[0.2, 0.35, 0.6, 1],
-                      contype=0, conaffinity=0, mass=0.0)  # fmt: skip
+    _rigid(
+        shoulder,
+        b.shoulder_housing.mass - ROTOR_BODY_MASS,
+        b.shoulder_housing.com,
+        b.shoulder_housing.inertia,
+    )
+    shoulder.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.07, 0.06],
+        quat=[0.7071068, 0.7071068, 0, 0],
+        rgba=[0.2, 0.35, 0.6, 1],
+        contype=0,
+        conaffinity=0,
+        mass=0.0,
+    )
 
     # axis 2 and beam 1
     r2 = _add_rotor(shoulder, 2, AXIS_Y, float(J[1]))
     last1, end1, beam1 = add_beam(
-        r2, name="b1", length=float(p.link_lengths[0]), tube=p.tube, segments=options.segments,
-        torsion=options.torsion, root_joint=_gear_joint(p, 2, AXIS_Y),
-    )  # fmt: skip
+        r2,
+        name="b1",
+        length=float(p.link_lengths[0]),
+        tube=p.tube,
+        segments=options.segments,
+        torsion=options.torsion,
+        root_joint=_gear_joint(p, 2, AXIS_Y),
+    )
     elbow = last1.add_body(name="elbow_housing", pos=[end1, 0.0, 0.0])
-    _rigid(elbow, b.elbow_housing.mass - ROTOR_BODY_MASS, b.elbow_housing.com,
-           b.elbow_housing.inertia)  # fmt: skip
-    elbow.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.06, 0.075],
-                   quat=[0.7071068, 0.7071068, 0, 0], rgba=[0.2, 0.35, 0.6, 1],
-                   contype=0, conaffinity=0, mass=0.0)  # fmt: skip
-    elbow.add_site(name="imu_elbow", pos=[float(x) for x in p.sensors.imu_elbow_offset],
-                   size=[0.015, 0.015, 0.015], rgba=[1, 0.5, 0, 1])  # fmt: skip
+    _rigid(
+        elbow, b.elbow_housing.mass - ROTOR_BODY_MASS, b.elbow_housing.com, b.elbow_housing.inertia
+    )
+    elbow.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.06, 0.075],
+        quat=[0.7071068, 0.7071068, 0, 0],
+        rgba=[0.2, 0.35, 0.6, 1],
+        contype=0,
+        conaffinity=0,
+        mass=0.0,
+    )
+    elbow.add_site(
+        name="imu_elbow",
+        pos=[float(x) for x in p.sensors.imu_elbow_offset],
+        size=[0.015, 0.015, 0.015],
+        rgba=[1, 0.5, 0, 1],
+    )
 
     # axis 3 and beam 2
     r3 = _add_rotor(elbow, 3, AXIS_Y, float(J[2]))
     last2, end2, beam2 = add_beam(
-        r3, name="b2", length=float(p.link_lengths[1]), tube=p.tube, segments=options.segments,
-        torsion=options.torsion and options.torsion_link2, root_joint=_gear_joint(p, 3, AXIS_Y),
-    )  # fmt: skip
+        r3,
+        name="b2",
+        length=float(p.link_lengths[1]),
+        tube=p.tube,
+        segments=options.segments,
+        torsion=options.torsion and options.torsion_link2,
+        root_joint=_gear_joint(p, 3, AXIS_Y),
+    )
     tip = last2.add_body(name="tip", pos=[end2, 0.0, 0.0])
     _rigid(tip, b.tip.mass, b.tip.com, b.tip.inertia)
-    tip.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.04, 0.04, 0.04],
-                 rgba=[0.8, 0.3, 0.2, 1], contype=0, conaffinity=0, mass=0.0)  # fmt: skip
-    tip.add_site(name="imu_tcp", pos=[float(x) for x in p.sensors.imu_tcp_offset],
-                 size=[0.015, 0.015, 0.015], rgba=[1, 0.5, 0, 1])  # fmt: skip
+    tip.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.04, 0.04, 0.04],
+        rgba=[0.8, 0.3, 0.2, 1],
+        contype=0,
+        conaffinity=0,
+        mass=0.0,
+    )
+    tip.add_site(
+        name="imu_tcp",
+        pos=[float(x) for x in p.sensors.imu_tcp_offset],
+        size=[0.015, 0.015, 0.015],
+        rgba=[1, 0.5, 0, 1],
+    )
     tip.add_site(name="tcp", size=[0.01, 0.01, 0.01], rgba=[0, 1, 0, 1])
     if p.payload_mass > 0:
         pl = tip.add_body(name="payload", pos=[p.payload_com_offset, 0.0, 0.0])
         _rigid(pl, p.payload_mass, [0, 0, 0], [1e-9] * 3)
-        pl.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.05], rgba=[0.4, 0.4, 0.4, 1],
-                    contype=0, conaffinity=0, mass=0.0)  # fmt: skip
+        pl.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[0.05],
+            rgba=[0.4, 0.4, 0.4, 1],
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+        )
 
     for i in (1, 2, 3):
         lim = float(p.limits.Q_M_motor[i - 1])
         spec.add_actuator(
-            name=f"act{i}", target=f"motor{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
-            gear=[float(p.drives.gear_ratio[i - 1]), 0, 0, 0, 0, 0], ctrllimited=True,
+            name=f"act{i}",
+            target=f"motor{i}",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gear=[float(p.drives.gear_ratio[i - 1]), 0, 0, 0, 0, 0],
+            ctrllimited=True,
             ctrlrange=[-lim, lim],
-        )  # fmt: skip
+        )
     S = mujoco.mjtSensor
     site = mujoco.mjtObj.mjOBJ_SITE
     joint = mujoco.mjtObj.mjOBJ_JOINT
@@ -506,8 +586,9 @@ def step_checked(robot: Robot, data: mujoco.MjData, nstep: int = 1, *, vmax: flo
     )
 
 
-def simulate_passive(robot: Robot, data: mujoco.MjData, duration: float, *,
-                     chunk: int = 10) -> None:  # fmt: skip
+def simulate_passive(
+    robot: Robot, data: mujoco.MjData, duration: float, *, chunk: int = 10
+) -> None:
     """Step with zero motor torque for ``duration`` seconds, checking for divergence."""
     data.ctrl[:] = 0.0
     for _ in range(round(duration / robot.model.opt.timestep / chunk)):
@@ -528,8 +609,11 @@ def model_xml(params: RobotParams, options: MjcfOptions | None = None) -> str:
     return header + spec.to_xml()
 
 
-def write_model_xml(params: RobotParams, path: str | os.PathLike[str] | None = None,
-                    options: MjcfOptions | None = None) -> Path:  # fmt: skip
+def write_model_xml(
+    params: RobotParams,
+    path: str | os.PathLike[str] | None = None,
+    options: MjcfOptions | None = None,
+) -> Path:
     """Write the MJCF atomically (temp file, then rename)."""
     out = Path(path) if path is not None else default_xml_path()
     return atomic_write_text(out, model_xml(params, options))

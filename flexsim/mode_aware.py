@@ -90,8 +90,10 @@ class ModeAwareRule:
         if self.corner is not None and not (
             isinstance(self.corner, float | int) and 0 < self.corner < math.inf
         ):
-            raise InputError(f"the corner bound must be a positive fraction of sigma_max or "
-                             f"None, got {self.corner!r}")  # fmt: skip
+            raise InputError(
+                f"the corner bound must be a positive fraction of sigma_max or "
+                f"None, got {self.corner!r}"
+            )
         if not (isinstance(self.band, float | int) and 0 < self.band < 1):
             raise InputError(f"the shaper band must be a fraction in (0, 1), got {self.band!r}")
         if not (isinstance(self.ramp_periods, float | int) and 0 < self.ramp_periods <= 10):
@@ -109,8 +111,10 @@ class ModeAwareRule:
         if modes is None:
             modes = [(m.frequency_hz, m.damping_ratio) for m in end_pose_modes(model)]
         if not modes:
-            raise InputError("the closed loop has no lightly damped mode at the end pose: no "
-                             "frequency to shape; give one with --shaper-freq")  # fmt: skip
+            raise InputError(
+                "the closed loop has no lightly damped mode at the end pose: no "
+                "frequency to shape; give one with --shaper-freq"
+            )
         f1 = min(f for f, _ in modes)
         ddQ = np.asarray(dQ_A_bound, dtype=float) * f1 / self.ramp_periods
         shaper = make_shaper("si", [f for f, _ in modes], [z for _, z in modes], band=self.band)
@@ -143,8 +147,10 @@ def mode_shaper(model: ReducedModel, kind: str) -> Shaper:
     """The ``kind`` shaper at the end pose's lightly damped closed-loop modes."""
     modes = end_pose_modes(model)
     if not modes:
-        raise InputError("the closed loop has no lightly damped mode at the end pose: no "
-                         "frequency to shape; give one with --shaper-freq")  # fmt: skip
+        raise InputError(
+            "the closed loop has no lightly damped mode at the end pose: no "
+            "frequency to shape; give one with --shaper-freq"
+        )
     return make_shaper(kind, [m.frequency_hz for m in modes], [m.damping_ratio for m in modes])
 
 
@@ -171,11 +177,19 @@ def mode_aware_options(
     if rule.corner is not None and not {"sigma_corner", "M_corner"} & set(base.limits):
         limits["sigma_corner"] = rule.corner
     given = {k: list(v) for k, v in base.limits.items()}
-    origin = {"mode_aware": {"band": rule.band, "ramp_periods": rule.ramp_periods,
-                             "corner": rule.corner, "wall_tolerance": base.wall_tolerance,
-                             "N": base.N, "limits": given}}  # fmt: skip
-    return dataclasses.replace(base, elastic_limits=True, limits=limits, shaper=shaper,
-                               origin={**base.origin, **origin})  # fmt: skip
+    origin = {
+        "mode_aware": {
+            "band": rule.band,
+            "ramp_periods": rule.ramp_periods,
+            "corner": rule.corner,
+            "wall_tolerance": base.wall_tolerance,
+            "N": base.N,
+            "limits": given,
+        }
+    }
+    return dataclasses.replace(
+        base, elastic_limits=True, limits=limits, shaper=shaper, origin={**base.origin, **origin}
+    )
 
 
 def frequency_band(
@@ -213,5 +227,8 @@ def frequency_band(
                 near = min(modes, key=lambda o: abs(o.frequency_hz - m.frequency_hz))
                 worst = max(worst, abs(near.frequency_hz / m.frequency_hz - 1.0))
         shifts[par.name] = worst
-    return {"modes_hz": [m.frequency_hz for m in nominal], "shifts": shifts,
-            "band": float(sum(shifts.values()))}  # fmt: skip
+    return {
+        "modes_hz": [m.frequency_hz for m in nominal],
+        "shifts": shifts,
+        "band": float(sum(shifts.values())),
+    }

@@ -62,16 +62,20 @@ def check_rule(trajectory: Trajectory) -> None:
     that made it (``origin.mode_aware``) and keeps its chain."""
     origin = trajectory.meta.get("origin", {}).get("mode_aware")
     if not trajectory.meta.get("shaper") or origin is None:
-        raise InputError("a shaped plan can be adapted only when planned by the mode-aware rule "
-                         "(flexsim plan --mode-aware): its meta must hold origin.mode_aware; a "
-                         "shaper of your own would be detuned by re-timing")  # fmt: skip
+        raise InputError(
+            "a shaped plan can be adapted only when planned by the mode-aware rule "
+            "(flexsim plan --mode-aware): its meta must hold origin.mode_aware; a "
+            "shaper of your own would be detuned by re-timing"
+        )
     if (
         trajectory.meta.get("kind") not in ("pctom", "ptptom")
         or trajectory.chain is None
         or (trajectory.meta["kind"] == "pctom" and trajectory.chain.line is None)
     ):
-        raise InputError("a mode-aware plan is planned again from its chain (a PCTOM plan along "
-                         "its line): the file must keep its chain (and chain_line)")  # fmt: skip
+        raise InputError(
+            "a mode-aware plan is planned again from its chain (a PCTOM plan along "
+            "its line): the file must keep its chain (and chain_line)"
+        )
 
 
 def rule_options(
@@ -92,11 +96,17 @@ def rule_options(
     for name in ("Q_A", "dQ_A"):
         bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
         limits[name] = bound * (1.0 - elastic_margin)
-    base = PlannerOptions(N=int(origin["N"]), limits={k: v.tolist() for k, v in limits.items()},
-                          wall_tolerance=float(origin.get("wall_tolerance", 0.0)))  # fmt: skip
+    base = PlannerOptions(
+        N=int(origin["N"]),
+        limits={k: v.tolist() for k, v in limits.items()},
+        wall_tolerance=float(origin.get("wall_tolerance", 0.0)),
+    )
     corner = origin.get("corner")
-    rule = ModeAwareRule(float(origin["band"]), float(origin["ramp_periods"]),
-                         None if corner is None else float(corner))  # fmt: skip
+    rule = ModeAwareRule(
+        float(origin["band"]),
+        float(origin["ramp_periods"]),
+        None if corner is None else float(corner),
+    )
     if meta["kind"] == "pctom":
         assert trajectory.chain is not None and trajectory.chain.line is not None
         line = np.asarray(trajectory.chain.line, dtype=float)
@@ -159,8 +169,10 @@ class ModeAwareFamily:
     def __post_init__(self) -> None:
         m = np.asarray(self.payloads, dtype=float)
         if m.ndim != 1 or m.size < 1 or m.size != len(self.plans) or np.any(np.diff(m) <= 0):
-            raise InputError(f"a plan family needs increasing payloads, one plan each; got "
-                             f"{m.tolist()} and {len(self.plans)} plans")  # fmt: skip
+            raise InputError(
+                f"a plan family needs increasing payloads, one plan each; got "
+                f"{m.tolist()} and {len(self.plans)} plans"
+            )
         for p in self.plans:
             check_rule(p)
 
@@ -193,8 +205,9 @@ class ModeAwareFamily:
         mass = float(model.params.payload_mass)
         i, j, a = self.neighbours(mass)
         base = self.plans[i]
-        here, opts, _ = rule_options(model, base, elastic_margin=elastic_margin,
-                                     modes=self.modes_for(mass))  # fmt: skip
+        here, opts, _ = rule_options(
+            model, base, elastic_margin=elastic_margin, modes=self.modes_for(mass)
+        )
         assert opts.shaper is not None
         limits = plan_limits(here, opts)
         names = bound_names(opts, limits)
@@ -209,9 +222,8 @@ class ModeAwareFamily:
         meta = {
             **base.meta,
             "limits": {n: np.asarray(limits[n]).tolist() for n in names},
-            "family": {"payloads": [float(self.payloads[i]), float(self.payloads[j])],
-                       "weight": a},
-        }  # fmt: skip
+            "family": {"payloads": [float(self.payloads[i]), float(self.payloads[j])], "weight": a},
+        }
         for k in ("violations_pct", "t_e"):
             meta.pop(k, None)
         # re-timed, the blend is z(t / lambda) exactly: the search scales these samples
@@ -228,12 +240,21 @@ class ModeAwareFamily:
                 # the plans' first modes moved by the stretch, against the identified robot's
                 "frequency_error": max(abs(f / lam / f_m - 1.0) for f in f_ij),
             }
-            out = {**meta, "shaper": shaper,
-                   "retimed": {"stretch": lam, "from_t_e": motion.duration}}  # fmt: skip
+            out = {
+                **meta,
+                "shaper": shaper,
+                "retimed": {"stretch": lam, "from_t_e": motion.duration},
+            }
             return sample_trajectory(here, motion.retimed(lam), meta=out)
 
-        return retime(here, traj, max_stretch=stretch, allow_shaped=True, allowed_pct=allowed,
-                      retimed=trajectory)  # fmt: skip
+        return retime(
+            here,
+            traj,
+            max_stretch=stretch,
+            allow_shaped=True,
+            allowed_pct=allowed,
+            retimed=trajectory,
+        )
 
     def modes_for(self, mass: float) -> list[tuple[float, float]]:
         """The end-pose modes ((frequency [Hz], damping ratio) each) at ``mass``, linear between
@@ -242,9 +263,13 @@ class ModeAwareFamily:
         ms = [self.plans[k].meta["shaper"]["requested"]["modes"] for k in (i, j)]
         if len(ms[0]) != len(ms[1]):
             ms[1] = ms[0]
-        return [((1 - a) * p["frequency_hz"] + a * q["frequency_hz"],
-                 (1 - a) * p["damping_ratio"] + a * q["damping_ratio"])
-                for p, q in zip(ms[0], ms[1], strict=True)]  # fmt: skip
+        return [
+            (
+                (1 - a) * p["frequency_hz"] + a * q["frequency_hz"],
+                (1 - a) * p["damping_ratio"] + a * q["damping_ratio"],
+            )
+            for p, q in zip(ms[0], ms[1], strict=True)
+        ]
 
 
 def mode_aware_family(
@@ -269,8 +294,10 @@ def mode_aware_family(
         kin = model.kinematics
         q = trajectory.q_A[[0, -1]]
         if not np.allclose(kin.ik(np.asarray(kin.fk(q)[1])), q, atol=1e-8):
-            raise InputError("a PTPTOM plan family re-plans between the IK of the plan's end "
-                             "points; this plan's joint angles are another IK branch")  # fmt: skip
+            raise InputError(
+                "a PTPTOM plan family re-plans between the IK of the plan's end "
+                "points; this plan's joint angles are another IK branch"
+            )
     rated = float(model.params.payload_max_mass)
     payloads = np.linspace(0.0, rated, int(np.ceil(rated / step - 1e-9)) + 1)
     say = progress or (lambda msg: None)
@@ -279,8 +306,9 @@ def mode_aware_family(
     for m in payloads:
         try:
             here, opts, _ = rule_options(model.with_payload(float(m)), trajectory)
-            plan, _ = cached_plan(here, f"{kind}_elastic", opts, progress=say,
-                                  label=f"{kind}_mode_aware_family")  # fmt: skip
+            plan, _ = cached_plan(
+                here, f"{kind}_elastic", opts, progress=say, label=f"{kind}_mode_aware_family"
+            )
         except (InfeasibleProblemError, PlanningError, ValueError) as e:
             say(f"mode-aware plan family: no plan at {m:g} kg ({e})")
             break

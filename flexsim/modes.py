@@ -278,8 +278,9 @@ def closed_loop_modes(
     out = []
     for j, i in enumerate(keep):
         if fr[i] <= max_frequency_hz:
-            out.append(Mode(float(fr[i]), float(-s[i].real / abs(s[i])), float(oop[j]),
-                            float(share[j])))  # fmt: skip
+            out.append(
+                Mode(float(fr[i]), float(-s[i].real / abs(s[i])), float(oop[j]), float(share[j]))
+            )
     return tuple(out)
 
 
@@ -303,7 +304,8 @@ def modes_along_path(
         q = model.kinematics.ik(p.path.start + (p.path.end - p.path.start) * float(s))
         cl: tuple[Mode, ...] = ()
         if law is not None:
-            cl = closed_loop_modes(robot, law, q, sensor_delay=sensor_delay,
-                                   max_frequency_hz=max_frequency_hz)  # fmt: skip
+            cl = closed_loop_modes(
+                robot, law, q, sensor_delay=sensor_delay, max_frequency_hz=max_frequency_hz
+            )
         out.append(PoseModes(float(s), q, locked_modes(robot, model, q, n_modes=n_modes), cl))
     return out

@@ -38,28 +38,60 @@ class OptionRule:
 #: the library its options where they meet
 RULES: tuple[OptionRule, ...] = (
     OptionRule(
-        "adapt_margin", "the margin of an adaptive run or study", needs=("adaptive",),
-        example=("simulate", "{traj}", "--controller", "ac", "--out", "{dir}/r.npz",
-                 "--adapt-margin", "0.05"),
+        "adapt_margin",
+        "the margin of an adaptive run or study",
+        needs=("adaptive",),
+        example=(
+            "simulate",
+            "{traj}",
+            "--controller",
+            "ac",
+            "--out",
+            "{dir}/r.npz",
+            "--adapt-margin",
+            "0.05",
+        ),
     ),
     OptionRule(
-        "shaper_band", "the band of the SI shaper", needs=("mode_aware", ("shaper", "si")),
+        "shaper_band",
+        "the band of the SI shaper",
+        needs=("mode_aware", ("shaper", "si")),
         example=("plan", "pctom", "--grid", "20", "--shaper-band", "0.1", "--out", "{dir}/p.npz"),
     ),
     OptionRule(
-        "wall_tolerance", "the wall the tube-corner bound holds for",
+        "wall_tolerance",
+        "the wall the tube-corner bound holds for",
         needs=("mode_aware", "sigma_corner"),
-        example=("plan", "ptptom", "--grid", "20", "--wall-tolerance", "0.1", "--out",
-                 "{dir}/p.npz"),
+        example=(
+            "plan",
+            "ptptom",
+            "--grid",
+            "20",
+            "--wall-tolerance",
+            "0.1",
+            "--out",
+            "{dir}/p.npz",
+        ),
     ),
     OptionRule(
-        "payload", "a change of the simulated MJCF robot only (a payload in a parameter file, "
+        "payload",
+        "a change of the simulated MJCF robot only (a payload in a parameter file, "
         "--params with payload.mass, changes the reduced model too)",
         excludes=(("plant", "reduced"),),
-        example=("simulate", "{traj}", "--controller", "ac", "--plant", "reduced", "--payload",
-                 "2", "--out", "{dir}/r.npz"),
+        example=(
+            "simulate",
+            "{traj}",
+            "--controller",
+            "ac",
+            "--plant",
+            "reduced",
+            "--payload",
+            "2",
+            "--out",
+            "{dir}/r.npz",
+        ),
     ),
-)  # fmt: skip
+)
 
 
 def _given(value: Any) -> bool:

@@ -512,8 +512,10 @@ def load_params(
             if key not in rvals:
                 raise ParameterError(f"{reduced_path}: missing key '{key}'")
             if runits[key] != SCHEMA[key].unit:
-                raise ParameterError(f"{reduced_path}: key '{key}' has unit '{runits[key]}', "
-                                     f"expected '{SCHEMA[key].unit}'")  # fmt: skip
+                raise ParameterError(
+                    f"{reduced_path}: key '{key}' has unit '{runits[key]}', "
+                    f"expected '{SCHEMA[key].unit}'"
+                )
             values[key] = rvals[key]
         stiffness_source = f"identified ({Path(reduced_path).name})"
         if Path(reduced_path).parent != path.parent:
@@ -548,17 +550,24 @@ def _identified_file(path: Path, params: RobotParams) -> Path | None:
     if beside.exists():
         recorded = _recorded_digest(beside)
         if recorded is not None and recorded != digest:
-            warnings.warn(f"{beside} was identified for another robot (digest {recorded[:12]}, "
-                          f"this one {digest[:12]}): its K may not fit; {fix}",
-                          StiffnessEstimateWarning, stacklevel=3)  # fmt: skip
+            warnings.warn(
+                f"{beside} was identified for another robot (digest {recorded[:12]}, "
+                f"this one {digest[:12]}): its K may not fit; {fix}",
+                StiffnessEstimateWarning,
+                stacklevel=3,
+            )
         return beside
     packaged = models_dir() / "reduced.toml"
     if packaged.exists() and _recorded_digest(packaged) == digest:
         return packaged
-    warnings.warn(f"no identified stiffness for {path} (no reduced.toml beside it, and the "
-                  f"package's is for another robot): the reduced model uses the file's rough "
-                  f"reduced.stiffness estimate, so planner and controller differ from the MJCF "
-                  f"robot; {fix}", StiffnessEstimateWarning, stacklevel=3)  # fmt: skip
+    warnings.warn(
+        f"no identified stiffness for {path} (no reduced.toml beside it, and the "
+        f"package's is for another robot): the reduced model uses the file's rough "
+        f"reduced.stiffness estimate, so planner and controller differ from the MJCF "
+        f"robot; {fix}",
+        StiffnessEstimateWarning,
+        stacklevel=3,
+    )
     return None
 
 

@@ -261,10 +261,13 @@ class ReducedModel:
         """The same robot with another configured line (``path.start``, ``path.end``: what
         the planners' cases and the end-pose modes read): a new model that shares every
         compiled function (none depends on the path)."""
-        over = {"path.start": np.asarray(start, dtype=float).tolist(),
-                "path.end": np.asarray(end, dtype=float).tolist()}  # fmt: skip
-        other = dataclasses.replace(self, params=with_overrides(self.params, over),
-                                    _shared=self._shared)  # fmt: skip
+        over = {
+            "path.start": np.asarray(start, dtype=float).tolist(),
+            "path.end": np.asarray(end, dtype=float).tolist(),
+        }
+        other = dataclasses.replace(
+            self, params=with_overrides(self.params, over), _shared=self._shared
+        )
         other.__dict__["kinematics"] = self.kinematics
         return other
 
@@ -285,8 +288,9 @@ class ReducedModel:
             h = hashlib.sha256(f"{name}|{robot}|{source_digest(__name__)}".encode())
             for a in arrays:
                 h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-            lib = cached_library(f"reduced_{name}", h.hexdigest(), [name],
-                                 lambda: [build()], enabled=self.compiled)  # fmt: skip
+            lib = cached_library(
+                f"reduced_{name}", h.hexdigest(), [name], lambda: [build()], enabled=self.compiled
+            )
             return MappedEvaluator(lib[name])
 
         return self._parametric(f"{name}_compiled", load)
@@ -312,8 +316,13 @@ class ReducedModel:
         flat_out = ca.cse(
             [q_M, dq_M, ddq_M, Q_M, Q_M / ca.DM(self.params.drives.gear_ratio), *Q_A_d]
         )
-        flat = ca.Function("flat", [*z, theta], flat_out,
-                           [*(f"z{k}" for k in range(5)), "theta"], list(FLAT_OUTPUTS))  # fmt: skip
+        flat = ca.Function(
+            "flat",
+            [*z, theta],
+            flat_out,
+            [*(f"z{k}" for k in range(5)), "theta"],
+            list(FLAT_OUTPUTS),
+        )
         q = _sym("q")
         Q_G = -ca.gradient(self.potential_expr(q, theta), q)
         return {
@@ -491,8 +500,9 @@ class ReducedModel:
         def build() -> ca.Function:
             z = [_sym(f"z{k}") for k in range(5)]
             theta = ca.SX.sym("theta", 2)
-            return ca.Function("elbow_correction", [*z, theta],
-                               list(self.elbow_correction_expr(z, theta)))  # fmt: skip
+            return ca.Function(
+                "elbow_correction", [*z, theta], list(self.elbow_correction_expr(z, theta))
+            )
 
         return self._parametric("elbow_correction", build)
 

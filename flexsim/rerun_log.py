@@ -466,8 +466,11 @@ def _quantity(
         base = f"plots/{q}/{ax}"
         for suffix, v in series.items():
             # an estimate in a lighter shade of the run's colour
-            light = (int(0.55 * colour[0] + 100), int(0.55 * colour[1] + 100),
-                     int(0.55 * colour[2] + 100))  # fmt: skip
+            light = (
+                int(0.55 * colour[0] + 100),
+                int(0.55 * colour[1] + 100),
+                int(0.55 * colour[2] + 100),
+            )
             shade = colour if suffix in ("", "_true") else light
             _series(
                 rec,
@@ -658,10 +661,18 @@ def record_runs(
         _log_world(rec, robot0)
         for j, (label, (run, robot)) in enumerate(runs.items()):
             log_run(
-                rec, label, run, robot=robot, kinematics=kinematics, bounds=bounds,
-                stress=stress, params=params, desired=own_desired or j == 0, index=j,
+                rec,
+                label,
+                run,
+                robot=robot,
+                kinematics=kinematics,
+                bounds=bounds,
+                stress=stress,
+                params=params,
+                desired=own_desired or j == 0,
+                index=j,
                 own_desired=own_desired,
-            )  # fmt: skip
+            )
     return Path(path) if path is not None else None
 
 
@@ -676,6 +687,13 @@ def write_rrd(
     own_desired: bool = False,
 ) -> Path:
     """:func:`record_runs` to the file ``path`` (written atomically); returns it."""
-    record_runs(runs, path=path, kinematics=kinematics, params=params, stress=stress, name=name,
-                own_desired=own_desired)  # fmt: skip
+    record_runs(
+        runs,
+        path=path,
+        kinematics=kinematics,
+        params=params,
+        stress=stress,
+        name=name,
+        own_desired=own_desired,
+    )
     return Path(path)

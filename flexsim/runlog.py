@@ -56,13 +56,30 @@ RUN_FIELDS = (
 _OTHER = ("bending_moment", "bending_moment_out")
 #: the unit of every array of a run log (``meta["units"]``)
 RUN_UNITS = {
-    "t": "s", "q_M": "rad (link side)", "dq_M": "rad/s (link side)", "q_A": "rad", "tcp": "m",
-    "a1": "m/s^2", "a2": "m/s^2", "gyro1": "rad/s", "gyro2": "rad/s", "Q_A_true": "N*m",
-    "Q_A_est": "N*m", "dQ_A_est": "N*m/s", "u_motor": "N*m (motor side)", "sigma_b": "Pa",
-    "q_A_des": "rad", "tcp_des": "m", "a1_des": "m/s^2", "a2_des": "m/s^2", "Q_A_des": "N*m",
-    "dQ_A_des": "N*m/s", "bending_moment": "N*m", "bending_moment_out": "N*m",
+    "t": "s",
+    "q_M": "rad (link side)",
+    "dq_M": "rad/s (link side)",
+    "q_A": "rad",
+    "tcp": "m",
+    "a1": "m/s^2",
+    "a2": "m/s^2",
+    "gyro1": "rad/s",
+    "gyro2": "rad/s",
+    "Q_A_true": "N*m",
+    "Q_A_est": "N*m",
+    "dQ_A_est": "N*m/s",
+    "u_motor": "N*m (motor side)",
+    "sigma_b": "Pa",
+    "q_A_des": "rad",
+    "tcp_des": "m",
+    "a1_des": "m/s^2",
+    "a2_des": "m/s^2",
+    "Q_A_des": "N*m",
+    "dQ_A_des": "N*m/s",
+    "bending_moment": "N*m",
+    "bending_moment_out": "N*m",
     "qpos": "MuJoCo qpos (rad for hinges)",
-}  # fmt: skip
+}
 
 
 class RunLogFileError(InputError):

@@ -100,8 +100,10 @@ def load_spec(path: str | Path | None = None) -> tuple[Perturbation, ...]:
     for name, entry in table.items():
         where = f"mismatch spec {p}: parameter '{name}'"
         if not isinstance(entry, Mapping):
-            raise ParameterError(f"{where} must be a table [parameters.{name}] with key, mode, "
-                                 f"distribution, low, high; got {entry!r}")  # fmt: skip
+            raise ParameterError(
+                f"{where} must be a table [parameters.{name}] with key, mode, "
+                f"distribution, low, high; got {entry!r}"
+            )
         missing = [k for k in ("key", "mode", "distribution", "low", "high") if k not in entry]
         if missing:
             raise ParameterError(f"{where} lacks {missing}")
@@ -115,11 +117,17 @@ def load_spec(path: str | Path | None = None) -> tuple[Perturbation, ...]:
             if k in entry and not isinstance(entry[k], str):
                 raise ParameterError(f"{where}: '{k}' = {entry[k]!r} must be a string")
         try:
-            out.append(Perturbation(
-                name=name, key=entry["key"], mode=entry["mode"],
-                distribution=entry["distribution"], low=bounds["low"], high=bounds["high"],
-                unit=entry.get("unit", ""),
-            ))  # fmt: skip
+            out.append(
+                Perturbation(
+                    name=name,
+                    key=entry["key"],
+                    mode=entry["mode"],
+                    distribution=entry["distribution"],
+                    low=bounds["low"],
+                    high=bounds["high"],
+                    unit=entry.get("unit", ""),
+                )
+            )
         except ParameterError as e:
             raise ParameterError(f"{p}: {e}") from None
     return tuple(out)

@@ -84,8 +84,10 @@ class Shaper:
         A = np.asarray(self.amplitudes, dtype=float)
         tau = np.asarray(self.delays, dtype=float)
         if A.ndim != 1 or A.shape != tau.shape or A.size == 0:
-            raise InputError(f"amplitudes and delays must be equal-length 1-D arrays, got "
-                             f"{A.shape} and {tau.shape}")  # fmt: skip
+            raise InputError(
+                f"amplitudes and delays must be equal-length 1-D arrays, got "
+                f"{A.shape} and {tau.shape}"
+            )
         if not (np.all(np.isfinite(A)) and np.all(A > 0) and abs(A.sum() - 1.0) < 1e-9):
             raise InputError(f"amplitudes must be positive and sum to 1, got {A.tolist()}")
         if not (np.all(np.isfinite(tau)) and tau[0] == 0.0 and np.all(np.diff(tau) >= 0)):
@@ -111,8 +113,9 @@ class Shaper:
         keep = np.concatenate([[True], np.diff(tau) > 1e-12])
         groups = np.cumsum(keep) - 1
         merged = np.bincount(groups, weights=A)
-        return Shaper(merged / merged.sum(), tau[keep], self.modes + other.modes,
-                      max(self.band, other.band))  # fmt: skip
+        return Shaper(
+            merged / merged.sum(), tau[keep], self.modes + other.modes, max(self.band, other.band)
+        )
 
     @classmethod
     def from_modes(cls, modes: Sequence[tuple[str, float, float]], band: float = 0.0) -> Shaper:
@@ -143,8 +146,12 @@ class Shaper:
 
     def time_scaled(self, c: float) -> Shaper:
         """The same impulses with every delay times ``c`` (mode frequencies divided by c)."""
-        return Shaper(self.amplitudes, self.delays * c,
-                      tuple((k, f / c, z) for k, f, z in self.modes), self.band)  # fmt: skip
+        return Shaper(
+            self.amplitudes,
+            self.delays * c,
+            tuple((k, f / c, z) for k, f, z in self.modes),
+            self.band,
+        )
 
     def frequency_error(self, other: Shaper) -> float:
         """Largest relative frequency difference between this shaper's modes and ``other``'s
@@ -164,10 +171,13 @@ class Shaper:
 
     @classmethod
     def from_description(cls, d: dict[str, Any]) -> Shaper:
-        modes = tuple((m["kind"], float(m["frequency_hz"]), float(m["damping_ratio"]))
-                      for m in d.get("modes", []))  # fmt: skip
-        return cls(np.asarray(d["amplitudes"]), np.asarray(d["delays_s"]), modes,
-                   float(d.get("band", 0.0)))  # fmt: skip
+        modes = tuple(
+            (m["kind"], float(m["frequency_hz"]), float(m["damping_ratio"]))
+            for m in d.get("modes", [])
+        )
+        return cls(
+            np.asarray(d["amplitudes"]), np.asarray(d["delays_s"]), modes, float(d.get("band", 0.0))
+        )
 
     def shape(self, x: Callable[[FloatArray], FloatArray], t: ArrayLike) -> FloatArray:
         """sum_i A_i x(t - tau_i) for a signal evaluator x(t) (any leading shape, time on axis
@@ -206,8 +216,9 @@ def _ei3(V: float) -> list[float]:
     return [a1, a2, 1 - 2 * (a1 + a2), a2, a1]
 
 
-def si_amplitudes(frequency_hz: float, zeta: float, band: float,
-                  tolerance: float = EI_TOLERANCE) -> FloatArray:  # fmt: skip
+def si_amplitudes(
+    frequency_hz: float, zeta: float, band: float, tolerance: float = EI_TOLERANCE
+) -> FloatArray:
     """The SI shaper's amplitudes (module doc): for n = 2, 3, ... impulses at k T_d / 2, the
     linear program min t s.t. the residual's projection on 16 directions <= t at 41
     frequencies over f (1 -+ band), sum A = 1, A >= 0; the first n whose optimum is within
@@ -232,19 +243,28 @@ def si_amplitudes(frequency_hz: float, zeta: float, band: float,
         A_ub = np.hstack([rows, -np.ones((rows.shape[0], 1))])
         cost = np.zeros(n + 1)
         cost[-1] = 1.0
-        res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(rows.shape[0]),
-                      A_eq=np.hstack([np.ones((1, n)), np.zeros((1, 1))]), b_eq=[1.0],
-                      bounds=[(0, None)] * n + [(0, None)], method="highs")  # fmt: skip
+        res = linprog(
+            cost,
+            A_ub=A_ub,
+            b_ub=np.zeros(rows.shape[0]),
+            A_eq=np.hstack([np.ones((1, n)), np.zeros((1, 1))]),
+            b_eq=[1.0],
+            bounds=[(0, None)] * n + [(0, None)],
+            method="highs",
+        )
         if res.success and res.x[-1] <= tolerance / 1.02:
             A = np.maximum(res.x[:n], 0.0)
             return np.asarray(A / A.sum())
-    raise InputError(f"no SI shaper of up to {SI_MAX_IMPULSES} impulses keeps the residual "
-                     f"<= {tolerance:g} over +-{100 * band:.0f} % of {frequency_hz:g} Hz; "
-                     "ask for a narrower band (--shaper-band)")  # fmt: skip
+    raise InputError(
+        f"no SI shaper of up to {SI_MAX_IMPULSES} impulses keeps the residual "
+        f"<= {tolerance:g} over +-{100 * band:.0f} % of {frequency_hz:g} Hz; "
+        "ask for a narrower band (--shaper-band)"
+    )
 
 
-def insensitivity(shaper: Shaper, frequency_hz: float, zeta: float = 0.0,
-                  tolerance: float = EI_TOLERANCE) -> float:  # fmt: skip
+def insensitivity(
+    shaper: Shaper, frequency_hz: float, zeta: float = 0.0, tolerance: float = EI_TOLERANCE
+) -> float:
     """The half width (fraction of ``frequency_hz``) of the band around it in which the
     shaper's residual stays <= ``tolerance`` (searched on a 0.1 % grid up to +-90 %)."""
     frac = np.linspace(0.0, 0.9, 901)
@@ -284,14 +304,20 @@ def make_shaper(
     if len(zetas) == 1:
         zetas *= len(freqs)
     if len(zetas) != len(freqs):
-        raise InputError(f"give one damping ratio or one per frequency: {len(freqs)} "
-                         f"frequencies, {len(zetas)} damping ratios")  # fmt: skip
+        raise InputError(
+            f"give one damping ratio or one per frequency: {len(freqs)} "
+            f"frequencies, {len(zetas)} damping ratios"
+        )
     out = IDENTITY
     for f, z in zip(freqs, zetas, strict=True):
         half, K = _damped(f, z)
         V = EI_TOLERANCE
-        undamped = {"zv": [1.0, 1.0], "zvd": [1.0, 2.0, 1.0], "zvdd": [1.0, 3.0, 3.0, 1.0],
-                    "ei": [(1 + V) / 4, (1 - V) / 2, (1 + V) / 4]}  # fmt: skip
+        undamped = {
+            "zv": [1.0, 1.0],
+            "zvd": [1.0, 2.0, 1.0],
+            "zvdd": [1.0, 3.0, 3.0, 1.0],
+            "ei": [(1 + V) / 4, (1 - V) / 2, (1 + V) / 4],
+        }
         if kind == "si":
             a = si_amplitudes(f, z, band)
         else:

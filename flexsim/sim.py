@@ -101,8 +101,14 @@ class SensorNoise:
 
     def draw(self, n: int) -> FloatArray:
         """(n, SAMPLE.size) noise in the sample layout from ``numpy.random.default_rng(seed)``."""
-        kind = {"q_M": self.q_M, "dq_M": self.dq_M, "a1": self.acc, "a2": self.acc,
-                "gyro1": self.gyro, "gyro2": self.gyro}  # fmt: skip
+        kind = {
+            "q_M": self.q_M,
+            "dq_M": self.dq_M,
+            "a1": self.acc,
+            "a2": self.acc,
+            "gyro1": self.gyro,
+            "gyro2": self.gyro,
+        }
         std = np.concatenate([np.full(n_f, kind[f]) for f, n_f in SAMPLE.fields])
         return np.random.default_rng(self.seed).standard_normal((n, N_SAMPLE)) * std
 
@@ -276,11 +282,19 @@ class MjcfPlant:
     def compiled_loop(self, ctl: ca.Function, io: LoopInputs) -> Callable[[int, int], None] | None:
         d = self.data
         return compiled_cycles(
-            ctl, self.model, d, io, substeps=self.substeps,
-            views={"sensordata": d.sensordata, "spring": d.qfrc_spring,
-                   "tcp": d.site_xpos[self.robot.site_ids["tcp"]], "qpos": d.qpos},
+            ctl,
+            self.model,
+            d,
+            io,
+            substeps=self.substeps,
+            views={
+                "sensordata": d.sensordata,
+                "spring": d.qfrc_spring,
+                "tcp": d.site_xpos[self.robot.site_ids["tcp"]],
+                "qpos": d.qpos,
+            },
             logs={"S": self.samples, "P": self._spring, "TCP": self._tcp, "Q": self._qpos},
-        )  # fmt: skip
+        )
 
     def describe(self) -> dict[str, Any]:
         o = self.robot.options
@@ -459,9 +473,11 @@ def check_memory(cycles: int, plant: Plant, what: str) -> None:
     per = BYTES_PER_CYCLE + (8 * robot.model.nq if robot is not None else 0)  # the qpos log
     need, free = cycles * per, _free_memory()
     if need > free // 2:
-        raise InputError(f"{what} is {cycles:.3g} control cycles, about {need / 1e9:.3g} GB of "
-                         f"logs, more than half the free memory ({free / 1e9:.3g} GB); shorten "
-                         "the trajectory or the hold")  # fmt: skip
+        raise InputError(
+            f"{what} is {cycles:.3g} control cycles, about {need / 1e9:.3g} GB of "
+            f"logs, more than half the free memory ({free / 1e9:.3g} GB); shorten "
+            "the trajectory or the hold"
+        )
 
 
 def _references(
@@ -582,9 +598,11 @@ def simulate(
         k_switch = k_id + math.ceil(adapter.latency / T - 1e-9)
         k_blended = k_switch + round(adapter.blend / T)
         if k_id <= d or k_blended >= n_settle:
-            raise InputError(f"the adaptation needs a settle phase longer than its window, "
-                             f"latency and blend ({adapter.window:g} + {adapter.latency:g} + "
-                             f"{adapter.blend:g} s), got {n_settle * T:g} s")  # fmt: skip
+            raise InputError(
+                f"the adaptation needs a settle phase longer than its window, "
+                f"latency and blend ({adapter.window:g} + {adapter.latency:g} + "
+                f"{adapter.blend:g} s), got {n_settle * T:g} s"
+            )
         n = n_settle + math.ceil(trajectory.duration * adapter.max_stretch / T) + 1 + n_hold
     check_memory(n, plant, f"{n * T:.4g} s of simulation")
     t = (np.arange(n, dtype=float) - n_settle) * T
@@ -643,17 +661,26 @@ def simulate(
         # the sample from t_j reached the controller at cycle j + d, with that cycle's noise
         meas = S[:got, :N_MEASUREMENT] + (noise[d : got + d] if noise is not None else 0.0)
         call = time.perf_counter()
-        res = adapter(meas[:, MEASUREMENT["q_M"]], meas[:, MEASUREMENT["dq_M"]],
-                      L[:got, CONTROL_LOG["u_motor"]], T)  # fmt: skip
-        adaptation = {**res.record, "t_e_nominal": trajectory.duration,
-                      "identify_at_s": float(t[k_id]),
-                      "switch_at_s": float(t[k_switch])}  # fmt: skip
+        res = adapter(
+            meas[:, MEASUREMENT["q_M"]],
+            meas[:, MEASUREMENT["dq_M"]],
+            L[:got, CONTROL_LOG["u_motor"]],
+            T,
+        )
+        adaptation = {
+            **res.record,
+            "t_e_nominal": trajectory.duration,
+            "identify_at_s": float(t[k_id]),
+            "switch_at_s": float(t[k_switch]),
+        }
         new_rows = None
         if res.law is not None and res.trajectory is not None:
             n_new = n_settle + math.ceil(res.trajectory.duration / T - 1e-9) + 1 + n_hold
             if n_new > n:
-                raise InputError(f"the adapted trajectory ({res.trajectory.duration:.4g} s) is "
-                                 "longer than the adapter's max_stretch allows")  # fmt: skip
+                raise InputError(
+                    f"the adapted trajectory ({res.trajectory.duration:.4g} s) is "
+                    "longer than the adapter's max_stretch allows"
+                )
             ref0 = time.perf_counter()
             new_rows = _references(res.law, res.trajectory, t[:n_new], opt, d, T)
             adaptation["references_s"] = time.perf_counter() - ref0
@@ -661,9 +688,13 @@ def simulate(
         adaptation.update(total_s=total, latency_s=adapter.latency, budget_s=adapter.budget)
         if total > adapter.latency:
             adaptation["late_s"] = total - adapter.latency
-            log.warning("the adaptation took %.3f s, %.3f s more than its modelled latency of "
-                        "%g s: a real robot would wait that much longer before the motion",
-                        total, total - adapter.latency, adapter.latency)  # fmt: skip
+            log.warning(
+                "the adaptation took %.3f s, %.3f s more than its modelled latency of "
+                "%g s: a real robot would wait that much longer before the motion",
+                total,
+                total - adapter.latency,
+                adapter.latency,
+            )
         if new_rows is None:
             adaptation.update(fell_back=True, t_e_adapted=trajectory.duration)
         else:
@@ -678,8 +709,9 @@ def simulate(
             R[blend] = (1 - s) * R[blend] + s * R_new[blend]
             R[k_blended:n_used] = R_new[k_blended:]
             g_old, g_new = g_in.copy(), used.gain_vector()
-            adaptation.update(fell_back=False, t_e_adapted=trajectory.duration,
-                              blend_s=(k_blended - k_switch) * T)  # fmt: skip
+            adaptation.update(
+                fell_back=False, t_e_adapted=trajectory.duration, blend_s=(k_blended - k_switch) * T
+            )
         run(k_id, k_switch)
         if adaptation["fell_back"]:
             run(k_switch, n_used)

@@ -38,8 +38,10 @@ class EquilibriumError(FlexsimError, RuntimeError):
 
 def _check_hinges(model: mujoco.MjModel) -> None:
     if model.nq != model.nv:
-        raise InputError(f"statics assumes hinge/slide joints only (nq = nv), got nq = "
-                         f"{model.nq}, nv = {model.nv}")  # fmt: skip
+        raise InputError(
+            f"statics assumes hinge/slide joints only (nq = nv), got nq = "
+            f"{model.nq}, nv = {model.nv}"
+        )
 
 
 def static_residual(
@@ -60,8 +62,9 @@ def static_residual(
         ext = np.zeros(model.nv)
         for body, f in forces.items():
             b = model.body(body).id
-            mujoco.mj_applyFT(model, data, np.asarray(f, dtype=float), np.zeros(3),
-                              data.xpos[b], b, ext)  # fmt: skip
+            mujoco.mj_applyFT(
+                model, data, np.asarray(f, dtype=float), np.zeros(3), data.xpos[b], b, ext
+            )
         r += ext
     if qfrc is not None:
         r += qfrc
@@ -85,8 +88,10 @@ def tangent_stiffness(
         qp, qm = q0.copy(), q0.copy()
         qp[j] += h
         qm[j] -= h
-        K[:, c] = -(static_residual(model, data, qp, forces)[idx]
-                    - static_residual(model, data, qm, forces)[idx]) / (2 * h)  # fmt: skip
+        K[:, c] = -(
+            static_residual(model, data, qp, forces)[idx]
+            - static_residual(model, data, qm, forces)[idx]
+        ) / (2 * h)
     static_residual(model, data, q0, forces)  # leave data at q0
     return K
 
@@ -119,8 +124,10 @@ def solve_equilibrium(
     r = static_residual(model, data, q, forces, qfrc)[idx]
     if np.max(np.abs(r)) < tol:
         return q
-    raise EquilibriumError(f"no static equilibrium after {max_iter} Newton steps: residual "
-                           f"{np.max(np.abs(r)):.3g} N m (tolerance {tol:g})")  # fmt: skip
+    raise EquilibriumError(
+        f"no static equilibrium after {max_iter} Newton steps: residual "
+        f"{np.max(np.abs(r)):.3g} N m (tolerance {tol:g})"
+    )
 
 
 def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> FloatArray:

@@ -72,8 +72,9 @@ def section_moments(
     l1, l2 = (float(v) for v in params.link_lengths)
     x1, x2 = (float(v) for v in sections)
     if not (0.0 <= x1 < l1 and 0.0 <= x2 < l2):
-        raise InputError(f"sections must lie on the beams, [0, {l1}) and [0, {l2}) m; got "
-                         f"{sections!r}")  # fmt: skip
+        raise InputError(
+            f"sections must lie on the beams, [0, {l1}) and [0, {l2}) m; got {sections!r}"
+        )
     if payload is None:
         payload = (params.payload_mass, params.payload_com_offset)
     q = z[0]
@@ -98,12 +99,17 @@ def section_moments(
         2: [tube_piece(2, x2, l2 - x2), *tip],
         1: [
             tube_piece(1, x1, l1 - x1),
-            body(b.elbow_housing.mass, 1, origins[2],
-                 ca.DM(np.asarray(b.elbow_housing.com, dtype=float)), b.elbow_housing.inertia),
+            body(
+                b.elbow_housing.mass,
+                1,
+                origins[2],
+                ca.DM(np.asarray(b.elbow_housing.com, dtype=float)),
+                b.elbow_housing.inertia,
+            ),
             tube_piece(2, 0.0, l2),
             *tip,
         ],
-    }  # fmt: skip
+    }
     out = []
     for beam, x in ((1, x1), (2, x2)):
         R = frames[beam]
@@ -127,6 +133,8 @@ def corner_rows(moments: Any) -> Any:
     [N m] of :func:`section_moments`' output: |M_in,i| + |M_out,i| <= W sigma is each pair
     within +-W sigma (eq. 34')."""
     return ca.vertcat(
-        moments[0] + moments[1], moments[0] - moments[1],
-        moments[2] + moments[3], moments[2] - moments[3],
-    )  # fmt: skip
+        moments[0] + moments[1],
+        moments[0] - moments[1],
+        moments[2] + moments[3],
+        moments[2] - moments[3],
+    )

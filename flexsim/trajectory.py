@@ -50,18 +50,40 @@ FloatArray = NDArray[np.float64]
 
 #: per-sample (n, 3) fields every trajectory has
 REQUIRED_FIELDS = (
-    "q_A", "dq_A", "ddq_A", "d3q_A", "d4q_A", "q_M", "dq_M", "ddq_M", "Q_M", "Q_A", "dQ_A",
-)  # fmt: skip
+    "q_A",
+    "dq_A",
+    "ddq_A",
+    "d3q_A",
+    "d4q_A",
+    "q_M",
+    "dq_M",
+    "ddq_M",
+    "Q_M",
+    "Q_A",
+    "dQ_A",
+)
 OPTIONAL_FIELDS = {"sigma": 4, "tcp": 3}
 #: the unit of every array of a trajectory file (``meta["units"]``)
 TRAJECTORY_UNITS = {
-    "t": "s", "q_A": "rad", "dq_A": "rad/s", "ddq_A": "rad/s^2", "d3q_A": "rad/s^3",
-    "d4q_A": "rad/s^4", "q_M": "rad (link side)", "dq_M": "rad/s (link side)",
-    "ddq_M": "rad/s^2 (link side)", "Q_M": "N*m (link side; motor side = Q_M / gear ratio)",
-    "Q_A": "N*m", "dQ_A": "N*m/s", "sigma": "1, 1/s, 1/s^2, 1/s^3", "tcp": "m",
-    "t_grid": "s", "chain_nodes": "q_A: rad, rad/s, rad/s^2, rad/s^3; sigma: 1, 1/s, 1/s^2, 1/s^3",
-    "chain_u": "q_A: rad/s^4; sigma: 1/s^4", "chain_line": "m",
-}  # fmt: skip
+    "t": "s",
+    "q_A": "rad",
+    "dq_A": "rad/s",
+    "ddq_A": "rad/s^2",
+    "d3q_A": "rad/s^3",
+    "d4q_A": "rad/s^4",
+    "q_M": "rad (link side)",
+    "dq_M": "rad/s (link side)",
+    "ddq_M": "rad/s^2 (link side)",
+    "Q_M": "N*m (link side; motor side = Q_M / gear ratio)",
+    "Q_A": "N*m",
+    "dQ_A": "N*m/s",
+    "sigma": "1, 1/s, 1/s^2, 1/s^3",
+    "tcp": "m",
+    "t_grid": "s",
+    "chain_nodes": "q_A: rad, rad/s, rad/s^2, rad/s^3; sigma: 1, 1/s, 1/s^2, 1/s^3",
+    "chain_u": "q_A: rad/s^4; sigma: 1/s^4",
+    "chain_line": "m",
+}
 _CHAIN_KEYS = ("t_grid", "chain_nodes", "chain_u", "chain_variable")
 
 
@@ -110,8 +132,9 @@ class Trajectory:
         arrays = {k: getattr(self, k) for k in ("t", *REQUIRED_FIELDS, *OPTIONAL_FIELDS)}
         _validate(arrays, "Trajectory")
         c = self.chain
-        if c is not None and not (abs(c.t0 - self.t[0]) < 1e-9
-                                  and abs(c.t0 + c.spline.T - self.t[-1]) < 1e-9):  # fmt: skip
+        if c is not None and not (
+            abs(c.t0 - self.t[0]) < 1e-9 and abs(c.t0 + c.spline.T - self.t[-1]) < 1e-9
+        ):
             raise TrajectoryFileError(
                 f"Trajectory: the chain covers [{c.t0:g}, {c.t0 + c.spline.T:g}] s, the samples "
                 f"[{self.t[0]:g}, {self.t[-1]:g}] s"
@@ -152,8 +175,10 @@ class Trajectory:
         for name, arr in (("dq_A", self.dq_A), ("ddq_A", self.ddq_A)):
             for where, row in (("start", arr[0]), ("end", arr[-1])):
                 if np.max(np.abs(row)) > rest_tol:
-                    raise InputError(f"trajectory must be at rest at its {where}: {name} = "
-                                     f"{row.tolist()} (tolerance {rest_tol:g})")  # fmt: skip
+                    raise InputError(
+                        f"trajectory must be at rest at its {where}: {name} = "
+                        f"{row.tolist()} (tolerance {rest_tol:g})"
+                    )
         tq = np.asarray(t, dtype=float)
         zs = self.z
         out = np.empty((5, len(tq), 3))
@@ -172,8 +197,9 @@ class Trajectory:
         sub = np.empty((5, len(ti), 3))
         sub[:, hit] = zs[:, near[hit]]
         if not np.all(hit):
-            exact = self.chain is not None and (self.chain.variable == "q_A"
-                                                or kinematics is not None)  # fmt: skip
+            exact = self.chain is not None and (
+                self.chain.variable == "q_A" or kinematics is not None
+            )
             if exact:
                 assert self.chain is not None
                 sub[:, ~hit] = self.chain.flat_output(ti[~hit], kinematics, side=side)
@@ -213,12 +239,18 @@ class Trajectory:
         arrays: dict[str, Any] = {**self.arrays()}
         c = self.chain
         if c is not None:
-            arrays.update(t_grid=c.t_grid, chain_nodes=c.spline.nodes, chain_u=c.spline.u,
-                          chain_variable=np.array(c.variable))  # fmt: skip
+            arrays.update(
+                t_grid=c.t_grid,
+                chain_nodes=c.spline.nodes,
+                chain_u=c.spline.u,
+                chain_variable=np.array(c.variable),
+            )
             if c.line is not None:
                 arrays["chain_line"] = c.line
-        meta = {**self.meta, "units": {k: TRAJECTORY_UNITS[k] for k in arrays
-                                       if k in TRAJECTORY_UNITS}}  # fmt: skip
+        meta = {
+            **self.meta,
+            "units": {k: TRAJECTORY_UNITS[k] for k in arrays if k in TRAJECTORY_UNITS},
+        }
         return atomic_save_npz(path, {**arrays, "meta": np.array(json.dumps(meta))})
 
     @classmethod
@@ -278,8 +310,10 @@ MAX_SAMPLES = 1_000_000
 def check_samples(n: int, what: str) -> None:
     """Refuse a trajectory of more than :data:`MAX_SAMPLES` samples before allocating it."""
     if n > MAX_SAMPLES:
-        raise InputError(f"{what} is {n:.3g} samples, more than the {MAX_SAMPLES:.0e} a "
-                         "trajectory may have; shorten it or sample it more coarsely")  # fmt: skip
+        raise InputError(
+            f"{what} is {n:.3g} samples, more than the {MAX_SAMPLES:.0e} a "
+            "trajectory may have; shorten it or sample it more coarsely"
+        )
 
 
 def _validate(arrays: dict[str, Any], where: str) -> None:
@@ -362,13 +396,28 @@ def trajectory_from_samples(
         raise InputError(f"z must have shape (5, {len(tt)}, 3) for {len(tt)} times, got {za.shape}")
     f = model.flat_outputs(za)
     _, tcp = model.kinematics.fk(za[0])
-    info = {"params_digest": model.params.digest(), "K": model.K.tolist(),
-            "dt": float(tt[1] - tt[0]) if len(tt) > 1 else 0.0, **(meta or {})}  # fmt: skip
+    info = {
+        "params_digest": model.params.digest(),
+        "K": model.K.tolist(),
+        "dt": float(tt[1] - tt[0]) if len(tt) > 1 else 0.0,
+        **(meta or {}),
+    }
     return Trajectory(
-        t=tt, q_A=za[0], dq_A=za[1], ddq_A=za[2], d3q_A=za[3], d4q_A=za[4],
-        q_M=f["q_M"], dq_M=f["dq_M"], ddq_M=f["ddq_M"], Q_M=f["Q_M"], Q_A=f["Q_A"],
-        dQ_A=f["dQ_A"], tcp=tcp, meta=info,
-    )  # fmt: skip
+        t=tt,
+        q_A=za[0],
+        dq_A=za[1],
+        ddq_A=za[2],
+        d3q_A=za[3],
+        d4q_A=za[4],
+        q_M=f["q_M"],
+        dq_M=f["dq_M"],
+        ddq_M=f["ddq_M"],
+        Q_M=f["Q_M"],
+        Q_A=f["Q_A"],
+        dQ_A=f["dQ_A"],
+        tcp=tcp,
+        meta=info,
+    )
 
 
 def sample_trajectory(
@@ -409,10 +458,22 @@ def sample_trajectory(
         **(meta or {}),
     }
     return Trajectory(
-        t=times, q_A=z[0], dq_A=z[1], ddq_A=z[2], d3q_A=z[3], d4q_A=z[4],
-        q_M=f["q_M"], dq_M=f["dq_M"], ddq_M=f["ddq_M"], Q_M=f["Q_M"], Q_A=f["Q_A"],
-        dQ_A=f["dQ_A"], sigma=sigma, tcp=tcp, meta=info,
-    )  # fmt: skip
+        t=times,
+        q_A=z[0],
+        dq_A=z[1],
+        ddq_A=z[2],
+        d3q_A=z[3],
+        d4q_A=z[4],
+        q_M=f["q_M"],
+        dq_M=f["dq_M"],
+        ddq_M=f["ddq_M"],
+        Q_M=f["Q_M"],
+        Q_A=f["Q_A"],
+        dQ_A=f["dQ_A"],
+        sigma=sigma,
+        tcp=tcp,
+        meta=info,
+    )
 
 
 @dataclass(frozen=True)
@@ -444,14 +505,18 @@ def check_trajectory(traj: Trajectory, model: ReducedModel) -> TrajectoryCheck:
         quotient = np.gradient(z[k], traj.t, axis=0)
         misfit = float(np.max(np.abs(quotient - upper)[1:-1])) / peak
         if misfit > CONSISTENCY_TOL:
-            errors.append(f"'{names[k + 1]}' is not the time derivative of '{names[k]}' (they "
-                          f"differ by {100 * misfit:.0f} % of its peak; tolerance "
-                          f"{100 * CONSISTENCY_TOL:.0f} %)")  # fmt: skip
+            errors.append(
+                f"'{names[k + 1]}' is not the time derivative of '{names[k]}' (they "
+                f"differ by {100 * misfit:.0f} % of its peak; tolerance "
+                f"{100 * CONSISTENCY_TOL:.0f} %)"
+            )
     digest = traj.meta.get("params_digest")
     if digest is not None and digest != model.params.digest():
-        warnings.append("it was planned for other robot parameters (params_digest "
-                        f"{str(digest)[:12]}, this robot {model.params.digest()[:12]}): the "
-                        "controller's model and the plan differ")  # fmt: skip
+        warnings.append(
+            "it was planned for other robot parameters (params_digest "
+            f"{str(digest)[:12]}, this robot {model.params.digest()[:12]}): the "
+            "controller's model and the plan differ"
+        )
     if traj.tcp is not None:
         _, tcp = model.kinematics.fk(traj.q_A)
         off = float(np.max(np.linalg.norm(tcp - traj.tcp, axis=1)))
@@ -462,8 +527,10 @@ def check_trajectory(traj: Trajectory, model: ReducedModel) -> TrajectoryCheck:
             )
     lim = model.params.limits
     gear = model.params.drives.gear_ratio
-    checks = (("|dq_M|", np.abs(traj.dq_M), lim.dq_M),
-              ("|Q_M| (motor side)", np.abs(traj.Q_M) / gear, lim.Q_M_motor))  # fmt: skip
+    checks = (
+        ("|dq_M|", np.abs(traj.dq_M), lim.dq_M),
+        ("|Q_M| (motor side)", np.abs(traj.Q_M) / gear, lim.Q_M_motor),
+    )
     for name, value, bound in checks:
         ratio = float(np.max(value / bound))
         if ratio > 1.01:

@@ -50,8 +50,13 @@ class ValidationRow:
         return 100.0 * (self.model - self.analytic) / self.analytic
 
     def as_dict(self) -> dict[str, object]:
-        return {"quantity": self.quantity, "N": self.N, "model": self.model,
-                "analytic": self.analytic, "error_pct": self.error_pct}  # fmt: skip
+        return {
+            "quantity": self.quantity,
+            "N": self.N,
+            "model": self.model,
+            "analytic": self.analytic,
+            "error_pct": self.error_pct,
+        }
 
 
 def cantilever_roots(mu: float, n: int = 2) -> list[float]:
@@ -73,15 +78,21 @@ def cantilever_roots(mu: float, n: int = 2) -> list[float]:
 
 
 def build_clamped_beam(
-    tube: Tube, length: float, segments: int, *, torsion: bool = True, tip_mass: float = 0.0,
+    tube: Tube,
+    length: float,
+    segments: int,
+    *,
+    torsion: bool = True,
+    tip_mass: float = 0.0,
     gravity: float = 0.0,
-) -> mujoco.MjModel:  # fmt: skip
+) -> mujoco.MjModel:
     """A cantilever along +x, clamped at the origin, optional point mass at the free end."""
     spec = mujoco.MjSpec()
     spec.option.gravity = [0.0, 0.0, -gravity]
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    last, end, _ = add_beam(spec.worldbody, name="beam", length=length, tube=tube,
-                            segments=segments, torsion=torsion)  # fmt: skip
+    last, end, _ = add_beam(
+        spec.worldbody, name="beam", length=length, tube=tube, segments=segments, torsion=torsion
+    )
     tip = last.add_body(name="tip", pos=[end, 0.0, 0.0])
     tip.add_site(name="tip")
     if tip_mass > 0:
@@ -93,8 +104,9 @@ def build_clamped_beam(
 
 
 def _dofs(model: mujoco.MjModel, kind: str) -> np.ndarray:
-    return np.array([model.jnt_dofadr[j] for j in range(model.njnt)
-                     if kind in model.joint(j).name], dtype=int)  # fmt: skip
+    return np.array(
+        [model.jnt_dofadr[j] for j in range(model.njnt) if kind in model.joint(j).name], dtype=int
+    )
 
 
 def _frequencies(model: mujoco.MjModel, kind: str) -> np.ndarray:

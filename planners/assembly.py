@@ -58,8 +58,9 @@ def _pattern(
     sparsity of those pairs."""
     key = cols.astype(np.int64) * shape[0] + rows
     uniq, nz = np.unique(key, return_inverse=True)
-    sp = ca.Sparsity.triplet(shape[0], shape[1], (uniq % shape[0]).tolist(),
-                             (uniq // shape[0]).tolist())  # fmt: skip
+    sp = ca.Sparsity.triplet(
+        shape[0], shape[1], (uniq % shape[0]).tolist(), (uniq // shape[0]).tolist()
+    )
     return nz.ravel(), sp
 
 
@@ -151,6 +152,7 @@ def hessian_map(
         srcs.append(np.full(cu.nnz, n_in))
         vals.append(cu.data)
     nz, sp = _pattern(np.concatenate(rows), np.concatenate(cols), (nw, nw))
-    M = scipy.sparse.csr_matrix((np.concatenate(vals), (nz, np.concatenate(srcs))),
-                                shape=(sp.nnz(), n_in + 1))  # fmt: skip
+    M = scipy.sparse.csr_matrix(
+        (np.concatenate(vals), (nz, np.concatenate(srcs))), shape=(sp.nnz(), n_in + 1)
+    )
     return LinearMap(to_casadi(M), sp)

@@ -44,8 +44,9 @@ def plan_limits(model: ReducedModel, options: PlannerOptions) -> dict[str, Float
     """Every bound of :data:`BOUND_NAMES` for a plan: the parameter file's, replaced by
     ``options.limits`` where given (d2Q_A and the corner: +inf unless given; ``sigma_corner``
     turned into :data:`CORNER` by :func:`corner_moment_bound`)."""
-    check_options({"wall_tolerance": options.wall_tolerance,
-                   "sigma_corner": SIGMA_CORNER in options.limits})  # fmt: skip
+    check_options(
+        {"wall_tolerance": options.wall_tolerance, "sigma_corner": SIGMA_CORNER in options.limits}
+    )
     out = model_limits(model)
     for k, v in options.limits.items():
         if k == SIGMA_CORNER:
@@ -65,8 +66,10 @@ def bound_names(options: PlannerOptions, limits: Mapping[str, FloatArray]) -> li
         if np.all(np.isfinite(limits[n])):
             names.append(n)
         elif np.any(np.isfinite(limits[n])):
-            raise InputError(f"bound {n} must be finite everywhere or nowhere, got "
-                             f"{np.asarray(limits[n]).tolist()}")  # fmt: skip
+            raise InputError(
+                f"bound {n} must be finite everywhere or nowhere, got "
+                f"{np.asarray(limits[n]).tolist()}"
+            )
     return [n for n in BOUND_NAMES if n in names]
 
 
@@ -79,8 +82,14 @@ def dense_check(
     """Worst excess over each bound on dense samples z (5, n, 3), in % of the bound (<= 0: ok);
     the bounds are ``limits`` (default the model's parameter file)."""
     f = model.flat_outputs(z)
-    values = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
-              "Q_A": f["Q_A"], "dQ_A": f["dQ_A"], "ddQ_A": f["ddQ_A"]}  # fmt: skip
+    values = {
+        "Q_M_motor": f["Q_M_motor"],
+        "dq_M": f["dq_M"],
+        "d3q_A": z[3],
+        "Q_A": f["Q_A"],
+        "dQ_A": f["dQ_A"],
+        "ddQ_A": f["ddQ_A"],
+    }
     if CORNER in names:
         values[CORNER] = model.corner_rows(z)
     lim = model_limits(model) if limits is None else limits

@@ -71,11 +71,18 @@ def plan_case(
     opts = dataclasses.replace(base, elastic_limits=c.elastic_limits)
     params = model.params
     if c.kind == "pctom":
-        return plan_pctom(model, FlexPath.from_params(params), opts, progress=progress,
-                          warm_start=warm_start)  # fmt: skip
+        return plan_pctom(
+            model, FlexPath.from_params(params), opts, progress=progress, warm_start=warm_start
+        )
     # the IK of the parameter file's TCP points (the elbow branch of flexsim.kinematics)
-    return plan_ptptom(model, opts, start_tcp=params.path.start, end_tcp=params.path.end,
-                       progress=progress, warm_start=warm_start)  # fmt: skip
+    return plan_ptptom(
+        model,
+        opts,
+        start_tcp=params.path.start,
+        end_tcp=params.path.end,
+        progress=progress,
+        warm_start=warm_start,
+    )
 
 
 def _code_digest() -> str:
@@ -88,8 +95,11 @@ def _code_digest() -> str:
 def cache_key(model: ReducedModel, case: str, options: PlannerOptions) -> str:
     """Hash of the parameters, the case, the options (elastic_limits set by the case) and the
     planner code."""
-    opts = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)
-            if f.name not in ("elastic_limits", "shaper")}  # fmt: skip
+    opts = {
+        f.name: getattr(options, f.name)
+        for f in dataclasses.fields(options)
+        if f.name not in ("elastic_limits", "shaper")
+    }
     opts["shaper"] = options.shaper.describe() if options.shaper is not None else None
     blob = json.dumps(
         {"params": model.params.digest(), "case": case, "options": opts, "code": _code_digest()},
@@ -111,8 +121,9 @@ def cached_case_trajectory(
     """The planned trajectory of ``case`` (samples every 0.4 ms) and whether it came from the
     cache. Its ``meta`` holds the solver statistics and the dense-grid check, and ``case``:
     ``label`` (a name for a variant of a case, e.g. with a shaper in ``options``) or ``case``."""
-    traj, result = cached_plan(model, case, options, use_cache=use_cache, progress=progress,
-                               label=label)  # fmt: skip
+    traj, result = cached_plan(
+        model, case, options, use_cache=use_cache, progress=progress, label=label
+    )
     return traj, result is None
 
 
@@ -145,14 +156,18 @@ def cached_plan(
             if traj.meta.get("cache_key") == key and traj.meta.get("case") == name:
                 say(f"{name}: planned trajectory from the cache ({file})")
                 return traj, None
-            say(f"{name}: cache file {file} holds another plan (its key or case differs); "
-                "planning again")  # fmt: skip
+            say(
+                f"{name}: cache file {file} holds another plan (its key or case differs); "
+                "planning again"
+            )
     say(f"{name}: planning (N = {options.N})")
     res = plan_case(model, case, options, progress=say, warm_start=warm_start)
     meta = {**res.trajectory.meta, **res.summary(), "case": name, "cache_key": key}
     traj = dataclasses.replace(res.trajectory, meta=meta)
     if use_cache:
         traj.save(file)
-    say(f"{name}: t_e = {res.t_e:.4f} s, {res.iterations} IPOPT iterations, "
-        f"{res.build_s + res.solve_s:.1f} s")  # fmt: skip
+    say(
+        f"{name}: t_e = {res.t_e:.4f} s, {res.iterations} IPOPT iterations, "
+        f"{res.build_s + res.solve_s:.1f} s"
+    )
     return traj, res

@@ -37,8 +37,10 @@ def _three(value: ArrayLike, what: str) -> FloatArray:
 def _one_of(end: str, q: Any, tcp: Any) -> None:
     if (q is None) == (tcp is None):
         got = "both" if q is not None else "neither"
-        raise TypeError(f"give the motion's {end} as {end}_q= (link angles, rad) or {end}_tcp= "
-                        f"(a TCP point, m), exactly one of them; got {got}")  # fmt: skip
+        raise TypeError(
+            f"give the motion's {end} as {end}_q= (link angles, rad) or {end}_tcp= "
+            f"(a TCP point, m), exactly one of them; got {got}"
+        )
 
 
 def joint_ends(
@@ -80,12 +82,16 @@ def pctom_path(
         ValueError: bad points, a line out of reach."""
     line = start_tcp is not None or end_tcp is not None
     if path is not None and not isinstance(path, Path):
-        raise TypeError(f"path must be a flexsim.path.Path, got {type(path).__name__}; for a "
-                        "straight line give start_tcp= and end_tcp= (TCP points, m)")  # fmt: skip
+        raise TypeError(
+            f"path must be a flexsim.path.Path, got {type(path).__name__}; for a "
+            "straight line give start_tcp= and end_tcp= (TCP points, m)"
+        )
     if (path is None) == (not line):
         got = "both a path and TCP points" if path is not None else "neither"
-        raise TypeError(f"give the PCTOM motion as a path or as start_tcp= and end_tcp= (the "
-                        f"straight line's TCP points, m); got {got}")  # fmt: skip
+        raise TypeError(
+            f"give the PCTOM motion as a path or as start_tcp= and end_tcp= (the "
+            f"straight line's TCP points, m); got {got}"
+        )
     if path is not None:
         return path
     if start_tcp is None or end_tcp is None:

@@ -58,13 +58,17 @@ class PlanFamily:
     def __post_init__(self) -> None:
         m = np.asarray(self.payloads, dtype=float)
         if m.ndim != 1 or m.size != len(self.plans) or m.size < 1 or np.any(np.diff(m) <= 0):
-            raise InputError(f"a plan family needs increasing payloads, one plan each; got "
-                             f"{m.tolist()} and {len(self.plans)} plans")  # fmt: skip
-        shapes = {(p.chain.variable, p.chain.spline.u.shape) if p.chain else None
-                  for p in self.plans}  # fmt: skip
+            raise InputError(
+                f"a plan family needs increasing payloads, one plan each; got "
+                f"{m.tolist()} and {len(self.plans)} plans"
+            )
+        shapes = {
+            (p.chain.variable, p.chain.spline.u.shape) if p.chain else None for p in self.plans
+        }
         if None in shapes or len(shapes) != 1:
-            raise InputError("a plan family's plans must all keep their chain, of one variable "
-                             "and grid")  # fmt: skip
+            raise InputError(
+                "a plan family's plans must all keep their chain, of one variable and grid"
+            )
 
     def neighbours(self, mass: float) -> tuple[int, int, float]:
         """(i, j, a): the plans around ``mass`` and the weight of j (clamped to the range)."""
@@ -113,14 +117,20 @@ class PlanFamily:
             InfeasibleProblemError: no re-timing meets the bounds (:func:`retime`)."""
         mass = float(model.params.payload_mass)
         i, j, a = self.neighbours(mass)
-        meta = {**self.plans[i].meta,
-                "family": {"payloads": [float(self.payloads[i]), float(self.payloads[j])],
-                           "weight": a}}  # fmt: skip
+        meta = {
+            **self.plans[i].meta,
+            "family": {"payloads": [float(self.payloads[i]), float(self.payloads[j])], "weight": a},
+        }
         chain = self.chain_for(mass)
         stretch = 4.0 if max_duration is None else max(1.0, max_duration / chain.spline.T)
         traj = chain_trajectory(model, chain, meta)
-        return retime(model, traj, max_stretch=stretch, elastic_margin=elastic_margin,
-                      allowed_pct=self.own_excess_pct(mass))  # fmt: skip
+        return retime(
+            model,
+            traj,
+            max_stretch=stretch,
+            elastic_margin=elastic_margin,
+            allowed_pct=self.own_excess_pct(mass),
+        )
 
 
 def _powers(T: float) -> FloatArray:
@@ -140,9 +150,11 @@ def check_family_motion(model: ReducedModel, trajectory: Trajectory) -> tuple[Ca
     meta = trajectory.meta
     kind, c = meta.get("kind"), trajectory.chain
     if kind not in ("pctom", "ptptom") or c is None:
-        raise InputError("a plan family re-plans a PCTOM or PTPTOM plan from its chain: the "
-                         f"trajectory's meta has kind {kind!r} and it keeps "
-                         f"{'a' if c else 'no'} chain")  # fmt: skip
+        raise InputError(
+            "a plan family re-plans a PCTOM or PTPTOM plan from its chain: the "
+            f"trajectory's meta has kind {kind!r} and it keeps "
+            f"{'a' if c else 'no'} chain"
+        )
     kin = model.kinematics
     if kind == "pctom":
         if c.line is None:
@@ -153,8 +165,10 @@ def check_family_motion(model: ReducedModel, trajectory: Trajectory) -> tuple[Ca
         _, (a, b) = kin.fk(q)
         line = np.stack([a, b])
         if not np.allclose(kin.ik(line), q, atol=1e-8):
-            raise InputError("a PTPTOM plan family re-plans between the IK of the plan's end "
-                             "points; this plan's joint angles are another IK branch")  # fmt: skip
+            raise InputError(
+                "a PTPTOM plan family re-plans between the IK of the plan's end "
+                "points; this plan's joint angles are another IK branch"
+            )
     return Case(kind, bool(meta["elastic_limits"])), line
 
 
@@ -180,19 +194,28 @@ def motion_family(
     meta = trajectory.meta
     rated = float(model.params.payload_max_mass)
     payloads = np.linspace(0.0, rated, int(np.ceil(rated / step - 1e-9)) + 1)
-    opts = PlannerOptions(N=int(meta["N"]), regularization=float(meta["regularization"]),
-                          limits=dict(meta["limits"]))  # fmt: skip
+    opts = PlannerOptions(
+        N=int(meta["N"]), regularization=float(meta["regularization"]), limits=dict(meta["limits"])
+    )
     here = model.with_path(line[0], line[1])
     kept: list[float] = []
     plans: list[Trajectory] = []
     say = progress or (lambda msg: None)
     for m in payloads:
         try:
-            plan, _ = cached_plan(here.with_payload(float(m)), case.name, opts, progress=say,
-                                  label=f"{case.name}_family")  # fmt: skip
+            plan, _ = cached_plan(
+                here.with_payload(float(m)),
+                case.name,
+                opts,
+                progress=say,
+                label=f"{case.name}_family",
+            )
         except (InfeasibleProblemError, PlanningError) as e:
-            say(f"plan family: no plan at {m:g} kg ({e}); the family ends at {kept[-1]:g} kg"
-                if kept else f"plan family: no plan at {m:g} kg ({e})")  # fmt: skip
+            say(
+                f"plan family: no plan at {m:g} kg ({e}); the family ends at {kept[-1]:g} kg"
+                if kept
+                else f"plan family: no plan at {m:g} kg ({e})"
+            )
             break
         kept.append(float(m))
         plans.append(plan)

@@ -55,8 +55,9 @@ class NlpLayout:
     i_T: int
 
 
-def ipopt_layout(grid: Grid, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
-                 keep: IntArray) -> NlpLayout:  # fmt: skip
+def ipopt_layout(
+    grid: Grid, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM, keep: IntArray
+) -> NlpLayout:
     """IPOPT's layout: the grid's variables, the linear rows first, then the kept point rows
     ``keep`` (indices into all rows) in their order."""
     kept_pts = keep[keep >= grid.n_lin] - grid.n_lin
@@ -107,10 +108,23 @@ def _nlp_functions(
     f_expr = x[lay.i_T] + regularization / N * ca.sumsqr(ca.mtimes(Rm, x))
     grad_expr = ca.DM(e0) + ca.mtimes(Hf, x)
     # the Lagrangian's gradient: the linear rows' and the points' (P^T of each point's J^T lam)
-    grad_lag = (lam_f * grad_expr + ca.mtimes(D.T, lam_g)
-                + ca.mtimes(assembly.to_casadi(lay.P.T), ca.vec(grad_pts)))  # fmt: skip
-    return {"x": x, "p": p, "lam_f": lam_f, "lam_g": lam_g, "f": f_expr, "g": g_expr,
-            "J": J_expr, "H": H_expr, "grad_f": grad_expr, "grad_lag": grad_lag}  # fmt: skip
+    grad_lag = (
+        lam_f * grad_expr
+        + ca.mtimes(D.T, lam_g)
+        + ca.mtimes(assembly.to_casadi(lay.P.T), ca.vec(grad_pts))
+    )
+    return {
+        "x": x,
+        "p": p,
+        "lam_f": lam_f,
+        "lam_g": lam_g,
+        "f": f_expr,
+        "g": g_expr,
+        "J": J_expr,
+        "H": H_expr,
+        "grad_f": grad_expr,
+        "grad_lag": grad_lag,
+    }
 
 
 def nlp_solver(
@@ -129,8 +143,11 @@ def nlp_solver(
     x, p, lam_f, lam_g = e["x"], e["p"], e["lam_f"], e["lam_g"]
     f_expr, g_expr, J_expr, H_expr, grad_expr = e["f"], e["g"], e["J"], e["H"], e["grad_f"]
     ipopt_opts: dict[str, Any] = {
-        "ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
-        "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+        "ipopt.tol": options.tol,
+        "ipopt.max_iter": options.max_iter,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
         # the multipliers of the parameters (payload, motion) would need the point rows'
         # derivative with respect to them, which the compiled code leaves out
         "calc_lam_p": False,
@@ -142,28 +159,40 @@ def nlp_solver(
         "ipopt.mumps_pivot_order": 2,
         # the variables are scaled already: MUMPS' own scaling cost 10-30 % of the solve time
         # (N = 200, three of the four cases; PCTOM with the bounds 3 iterations more without it)
-        "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0,
+        "ipopt.mumps_permuting_scaling": 0,
+        "ipopt.mumps_scaling": 0,
         # The initial guess is feasible and many bounds become active together; with the
         # default adaptive barrier IPOPT stalled at N >= 200 (PTPTOM) and N = 400 (PCTOM).
         # A monotone barrier from a small mu, with the guess kept close to its bounds,
         # converged at N = 200 for all four cases (docs/design-rationale.md).
-        "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4,
-        "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8,
+        "ipopt.mu_strategy": "monotone",
+        "ipopt.mu_init": 1e-4,
+        "ipopt.bound_push": 1e-8,
+        "ipopt.bound_frac": 1e-8,
         # exact derivatives assembled from the compiled per-point blocks (module doc)
-        "jac_g": ca.Function("nlp_jac_g", [x, p], [g_expr, J_expr], ["x", "p"],
-                             ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H_expr],
-                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        "grad_f": ca.Function("nlp_grad_f", [x, p], [f_expr, grad_expr], ["x", "p"],
-                              ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g_expr, J_expr], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function(
+            "nlp_hess_l",
+            [x, p, lam_f, lam_g],
+            [H_expr],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        ),
+        "grad_f": ca.Function(
+            "nlp_grad_f", [x, p], [f_expr, grad_expr], ["x", "p"], ["f", "grad_f_x"]
+        ),
         **{k if k.startswith("ipopt.") else f"ipopt.{k}": v for k, v in options.ipopt.items()},
-    }  # fmt: skip
+    }
     if warm:
         # measured on a 2.7 % tighter Q_A bound (2026-12-13): 19-21 iterations from the earlier
         # solution against 25-26 cold; mu_init = 1e-9 re-solves an unchanged problem in 2-7
         # iterations but took 35-170 on the changed one
-        warm_opts = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-                     "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-6}  # fmt: skip
+        warm_opts = {
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-6,
+        }
         user = {k if k.startswith("ipopt.") else f"ipopt.{k}" for k in options.ipopt}
         ipopt_opts.update({k: v for k, v in warm_opts.items() if k not in user})
     return ca.nlpsol("timeopt", "ipopt", {"x": x, "p": p, "f": f_expr, "g": g_expr}, ipopt_opts)
@@ -174,26 +203,44 @@ def fatrop_solver(full: PointType, lay: StageLayout, options: PlannerOptions) ->
     with the same derivatives as IPOPT's; FATROP takes the gradient of the Lagrangian with
     its Hessian, the Hessian in full (not its upper triangle)."""
     ix = lay.index
-    e = _nlp_functions(full, NlpLayout(lay.P, lay.D, lay.b, lay.row_of, lay.R, lay.i_T),
-                       ix.N, options.regularization)  # fmt: skip
+    e = _nlp_functions(
+        full,
+        NlpLayout(lay.P, lay.D, lay.b, lay.row_of, lay.R, lay.i_T),
+        ix.N,
+        options.regularization,
+    )
     x, p, lam_f, lam_g = e["x"], e["p"], e["lam_f"], e["lam_g"]
     opts: dict[str, Any] = {
-        "structure_detection": "manual", "N": ix.N, "nx": [ix.nx] * (ix.N + 1),
-        "nu": [ix.nu] * ix.N + [0], "ng": list(lay.ng), "print_time": False,
+        "structure_detection": "manual",
+        "N": ix.N,
+        "nx": [ix.nx] * (ix.N + 1),
+        "nu": [ix.nu] * ix.N + [0],
+        "ng": list(lay.ng),
+        "print_time": False,
         "calc_lam_p": False,
-        "fatrop": {"tol": options.tol, "max_iter": options.max_iter, "print_level": 0,
-                   "mu_init": 1e-4, **dict(options.fatrop)},
+        "fatrop": {
+            "tol": options.tol,
+            "max_iter": options.max_iter,
+            "print_level": 0,
+            "mu_init": 1e-4,
+            **dict(options.fatrop),
+        },
         # FATROP's interface has no options for the derivatives: its functions are taken from
         # the cache it looks them up in before deriving its own (CasADi's OracleFunction)
         "cache": {
-            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [e["g"], e["J"]], ["x", "p"],
-                                     ["g", "jac_g_x"]),
-            "nlp_hess_l": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g],
-                                      [e["grad_lag"], ca.triu2symm(e["H"])],
-                                      ["x", "p", "lam_f", "lam_g"],
-                                      ["grad_gamma_x", "hess_gamma_x_x"]),
-            "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [e["grad_f"]], ["x", "p"],
-                                      ["grad_f_x"]),
+            "nlp_jac_g": ca.Function(
+                "nlp_jac_g", [x, p], [e["g"], e["J"]], ["x", "p"], ["g", "jac_g_x"]
+            ),
+            "nlp_hess_l": ca.Function(
+                "nlp_hess_l",
+                [x, p, lam_f, lam_g],
+                [e["grad_lag"], ca.triu2symm(e["H"])],
+                ["x", "p", "lam_f", "lam_g"],
+                ["grad_gamma_x", "hess_gamma_x_x"],
+            ),
+            "nlp_grad_f": ca.Function(
+                "nlp_grad_f", [x, p], [e["grad_f"]], ["x", "p"], ["grad_f_x"]
+            ),
         },
-    }  # fmt: skip
+    }
     return ca.nlpsol("timeopt_fatrop", "fatrop", {"x": x, "p": p, "f": e["f"], "g": e["g"]}, opts)

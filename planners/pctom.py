@@ -81,10 +81,17 @@ def plan_pctom(
     check_static_feasibility(model, path, names, limits)
     problem = pctom_problem(path)
     warm_start = usable_warm_start(warm_start, problem.kind, options, names)
-    T_guess = warm_start.unshaped_t_e if warm_start is not None else minimal_polynomial_duration(
-        model, lambda T: PathPolynomial(path, T).flat_output(np.linspace(0, T, 801)), names,
-        limits,
-    )  # fmt: skip
-    _, spline, info = solve_refined(problem, model, options, T_guess=T_guess, warm_start=warm_start,
-                            progress=progress)  # fmt: skip
+    T_guess = (
+        warm_start.unshaped_t_e
+        if warm_start is not None
+        else minimal_polynomial_duration(
+            model,
+            lambda T: PathPolynomial(path, T).flat_output(np.linspace(0, T, 801)),
+            names,
+            limits,
+        )
+    )
+    _, spline, info = solve_refined(
+        problem, model, options, T_guess=T_guess, warm_start=warm_start, progress=progress
+    )
     return make_result(problem, model, spline, info, options, names, dt, path=path)

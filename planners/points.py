@@ -186,8 +186,14 @@ def point_rows(
         return z, dict(zip(flat_names, flat(*z, payload), strict=True))
 
     z, f = outputs(s)
-    quantities = {"Q_M_motor": f["Q_M_motor"], "dq_M": f["dq_M"], "d3q_A": z[3],
-                  "Q_A": f["Q_A"], "dQ_A": f["dQ_A"], "ddQ_A": f["ddQ_A"]}  # fmt: skip
+    quantities = {
+        "Q_M_motor": f["Q_M_motor"],
+        "dq_M": f["dq_M"],
+        "d3q_A": z[3],
+        "Q_A": f["Q_A"],
+        "dQ_A": f["dQ_A"],
+        "ddQ_A": f["ddQ_A"],
+    }
     if CORNER in names:
         quantities[CORNER] = model.corner_function(*z[:3], payload)
     rows = ca.vertcat(*[quantities[n] for n in names])
@@ -246,8 +252,11 @@ def model_limits(model: ReducedModel) -> dict[str, FloatArray]:
     """The bounds of :data:`BOUND_NAMES` in the model's parameter file (d2Q_A and the corner:
     none, +inf)."""
     lim = model.params.limits
-    out = {n: np.asarray(getattr(lim, n), dtype=float) for n in BOUND_NAMES
-           if n not in ("ddQ_A", CORNER)}  # fmt: skip
+    out = {
+        n: np.asarray(getattr(lim, n), dtype=float)
+        for n in BOUND_NAMES
+        if n not in ("ddQ_A", CORNER)
+    }
     out["ddQ_A"] = np.full(3, np.inf)
     out[CORNER] = np.full(VALUES[CORNER], np.inf)
     return out

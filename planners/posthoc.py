@@ -40,8 +40,11 @@ class ShapedPlanSource:
         return self.result.problem.z_numeric(self.chain.derivatives(t))
 
     def describe(self) -> dict[str, Any]:
-        return {**self.result.trajectory.meta, "t_e": self.duration,
-                "posthoc_shaper": self.shaper.describe()}  # fmt: skip
+        return {
+            **self.result.trajectory.meta,
+            "t_e": self.duration,
+            "posthoc_shaper": self.shaper.describe(),
+        }
 
 
 def shape_plan(

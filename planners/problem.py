@@ -116,15 +116,19 @@ def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
     out: dict[str, tuple[float, ...]] = {}
     valid = (*BOUND_NAMES, SIGMA_CORNER)
     if SIGMA_CORNER in limits and CORNER in limits:
-        raise InputError(f"give the corner bound once: {SIGMA_CORNER} (a fraction of "
-                         f"sigma_max) or {CORNER} (N m per beam), not both")  # fmt: skip
+        raise InputError(
+            f"give the corner bound once: {SIGMA_CORNER} (a fraction of "
+            f"sigma_max) or {CORNER} (N m per beam), not both"
+        )
     for name, value in limits.items():
         if name not in valid:
             raise InputError(f"unknown bound {name!r}; valid: {', '.join(valid)}")
         n_values = {CORNER: 2, SIGMA_CORNER: 1}.get(name, 3)
-        what = {2: "one or two (beam 1, beam 2) positive finite numbers",
-                1: "one positive finite number",
-                3: "one or three positive finite numbers"}[n_values]  # fmt: skip
+        what = {
+            2: "one or two (beam 1, beam 2) positive finite numbers",
+            1: "one positive finite number",
+            3: "one or three positive finite numbers",
+        }[n_values]
         try:
             v = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -139,8 +143,7 @@ def check_limits(limits: Mapping[str, Any]) -> dict[str, tuple[float, ...]]:
             or np.any(v <= 0)
             or (not finite_ok and not np.all(np.isfinite(v)))
         ):
-            raise InputError(f"bound {name} must be {what}, got "
-                             f"{np.asarray(value).tolist()!r}")  # fmt: skip
+            raise InputError(f"bound {name} must be {what}, got {np.asarray(value).tolist()!r}")
         out[name] = tuple(float(x) for x in v)
     return out
 
@@ -203,13 +206,17 @@ class PlannerOptions:
         if self.shaper is not None and self.shaper.is_identity:
             object.__setattr__(self, "shaper", None)
         if isinstance(self.N, bool) or not isinstance(self.N, int) or not 4 <= self.N <= MAX_N:
-            raise InputError(f"N must be an integer in [4, {MAX_N}], got {self.N!r} (the NLP "
-                             "grows with N: N = 200 plans in about a second)")  # fmt: skip
+            raise InputError(
+                f"N must be an integer in [4, {MAX_N}], got {self.N!r} (the NLP "
+                "grows with N: N = 200 plans in about a second)"
+            )
         if self.coarse_N is not None and self.coarse_N < 4:
             raise InputError(f"coarse_N must be >= 4 or None, got {self.coarse_N!r}")
         if not (isinstance(self.wall_tolerance, (int, float)) and 0 <= self.wall_tolerance < 1):
-            raise InputError(f"wall_tolerance must be a fraction in [0, 1), got "
-                             f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)")  # fmt: skip
+            raise InputError(
+                f"wall_tolerance must be a fraction in [0, 1), got "
+                f"{self.wall_tolerance!r} (0.1: a wall 10 % thinner)"
+            )
         if self.regularization < 0:
             raise InputError(f"regularization must be >= 0, got {self.regularization}")
         if self.solver not in SOLVERS:

@@ -53,10 +53,18 @@ def pctom_problem(path: Path) -> TimeOptimalProblem:
     end = np.zeros((4, 1))
     end[0, 0] = 1.0
     return TimeOptimalProblem(
-        kind="pctom", d=1, z_of=z_of, z_numeric=z_numeric, x_start=start, x_end=end,
-        scale=POLY_SCALE[:, None].copy(), guess=polynomial_guess(np.zeros(1), np.ones(1)),
-        extra=extra, key=key, param=param,
-    )  # fmt: skip
+        kind="pctom",
+        d=1,
+        z_of=z_of,
+        z_numeric=z_numeric,
+        x_start=start,
+        x_end=end,
+        scale=POLY_SCALE[:, None].copy(),
+        guess=polynomial_guess(np.zeros(1), np.ones(1)),
+        extra=extra,
+        key=key,
+        param=param,
+    )
 
 
 def _kinematics_key(path: Path) -> str:
@@ -101,7 +109,14 @@ def ptptom_problem(q_start: ArrayLike, q_end: ArrayLike) -> TimeOptimalProblem:
         return x
 
     return TimeOptimalProblem(
-        kind="ptptom", d=3, z_of=z_of, z_numeric=z_numeric, x_start=start, x_end=end,
-        scale=scale, guess=polynomial_guess(q0, q1 - q0), jerk_is_state=True,
+        kind="ptptom",
+        d=3,
+        z_of=z_of,
+        z_numeric=z_numeric,
+        x_start=start,
+        x_end=end,
+        scale=scale,
+        guess=polynomial_guess(q0, q1 - q0),
+        jerk_is_state=True,
         key="joint chain",  # z = the chain itself: nothing beyond the model
-    )  # fmt: skip
+    )

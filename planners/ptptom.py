@@ -49,10 +49,13 @@ def plan_ptptom(
         PlanningError: IPOPT did not converge.
     """
     if options is not None and not isinstance(options, PlannerOptions):
-        raise TypeError(f"options must be PlannerOptions, got {type(options).__name__}; the end "
-                        "points are keywords: start_q=/end_q= or start_tcp=/end_tcp=")  # fmt: skip
-    q_start, q_end = joint_ends(model, start_q=start_q, end_q=end_q, start_tcp=start_tcp,
-                                end_tcp=end_tcp)  # fmt: skip
+        raise TypeError(
+            f"options must be PlannerOptions, got {type(options).__name__}; the end "
+            "points are keywords: start_q=/end_q= or start_tcp=/end_tcp="
+        )
+    q_start, q_end = joint_ends(
+        model, start_q=start_q, end_q=end_q, start_tcp=start_tcp, end_tcp=end_tcp
+    )
     options = options or PlannerOptions()
     limits = plan_limits(model, options)
     names = bound_names(options, limits)
@@ -69,6 +72,7 @@ def plan_ptptom(
             return np.stack([g[j] / T**j for j in range(5)])
 
         T_guess = minimal_polynomial_duration(model, z_of_T, names, limits)
-    _, spline, info = solve_refined(problem, model, options, T_guess=T_guess, warm_start=warm_start,
-                            progress=progress)  # fmt: skip
+    _, spline, info = solve_refined(
+        problem, model, options, T_guess=T_guess, warm_start=warm_start, progress=progress
+    )
     return make_result(problem, model, spline, info, options, names, dt)

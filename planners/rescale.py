@@ -110,11 +110,15 @@ def check_retimable(trajectory: Trajectory, *, allow_shaped: bool = False) -> No
     plan only with ``allow_shaped``: re-timed, its bounds hold, its shaper is detuned)."""
     meta = trajectory.meta
     if "limits" not in meta or "elastic_limits" not in meta:
-        raise InputError("re-timing needs a planned trajectory (flexsim plan ...): its meta "
-                         "holds no 'limits' / 'elastic_limits'")  # fmt: skip
+        raise InputError(
+            "re-timing needs a planned trajectory (flexsim plan ...): its meta "
+            "holds no 'limits' / 'elastic_limits'"
+        )
     if meta.get("shaper") and not allow_shaped:
-        raise InputError("a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
-                         "to the mode's period, which re-timing would stretch")  # fmt: skip
+        raise InputError(
+            "a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
+            "to the mode's period, which re-timing would stretch"
+        )
 
 
 def retime(
@@ -149,15 +153,25 @@ def retime(
     if not 0.0 <= elastic_margin < 0.5:
         raise InputError(f"elastic_margin must be in [0, 0.5), got {elastic_margin}")
     limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
-    names = tuple(n for n in BOUND_NAMES if n in limits and np.all(np.isfinite(limits[n]))
-                  and (meta["elastic_limits"] or n not in ELASTIC))  # fmt: skip
+    names = tuple(
+        n
+        for n in BOUND_NAMES
+        if n in limits
+        and np.all(np.isfinite(limits[n]))
+        and (meta["elastic_limits"] or n not in ELASTIC)
+    )
     # no worse than the plan on its own model (its samples hold that model's flat outputs)
-    own = {"Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
-           "dq_M": trajectory.dq_M, "d3q_A": trajectory.d3q_A, "Q_A": trajectory.Q_A,
-           "dQ_A": trajectory.dQ_A}  # fmt: skip
+    own = {
+        "Q_M_motor": trajectory.Q_M / np.asarray(model.params.drives.gear_ratio),
+        "dq_M": trajectory.dq_M,
+        "d3q_A": trajectory.d3q_A,
+        "Q_A": trajectory.Q_A,
+        "dQ_A": trajectory.dQ_A,
+    }
     if allowed_pct is None:
-        allowed_pct = {n: 100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0)
-                       for n in names if n in own}  # fmt: skip
+        allowed_pct = {
+            n: 100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0) for n in names if n in own
+        }
     allowed = {n: 1e-3 + max(0.0, allowed_pct.get(n, 0.0)) for n in names}
     for n in ELASTIC:
         if n in names:

@@ -51,24 +51,31 @@ class PlanResult:
 
     def summary(self) -> dict[str, Any]:
         return {
-            "kind": self.kind, "t_e": self.t_e, "status": self.status.value,
-            "ipopt_status": self.ipopt_status, "iterations": self.iterations,
-            "build_s": self.build_s, "solve_s": self.solve_s, "N": self.options.N,
+            "kind": self.kind,
+            "t_e": self.t_e,
+            "status": self.status.value,
+            "ipopt_status": self.ipopt_status,
+            "iterations": self.iterations,
+            "build_s": self.build_s,
+            "solve_s": self.solve_s,
+            "N": self.options.N,
             "elastic_limits": self.options.elastic_limits,
-            "violations_pct": self.violations_pct, "boundary_error": self.boundary_error,
+            "violations_pct": self.violations_pct,
+            "boundary_error": self.boundary_error,
             "path_deviation_m": self.path_deviation_m,
             "limits": self.trajectory.meta.get("limits"),
             "shaper": self.trajectory.meta.get("shaper"),
             "solver": self.trajectory.meta.get("solver", "ipopt"),
             "solver_fallback": self.trajectory.meta.get("solver_fallback"),
-        }  # fmt: skip
+        }
 
 
 class SplineSource:
     """A solved chain as a :class:`~flexsim.trajectory.FlatOutputSource`."""
 
-    def __init__(self, spline: ChainSpline, problem: TimeOptimalProblem,
-                 meta: dict[str, Any]) -> None:  # fmt: skip
+    def __init__(
+        self, spline: ChainSpline, problem: TimeOptimalProblem, meta: dict[str, Any]
+    ) -> None:
         self.spline, self.problem, self.meta = spline, problem, meta
 
     @property
@@ -96,22 +103,33 @@ def make_result(
     """Sample the solution exactly, re-check every bound on the dense grid, build the result."""
     limits = plan_limits(model, options)
     meta: dict[str, Any] = {
-        "kind": problem.kind, "elastic_limits": options.elastic_limits,
-        "N": info.N, "t_e": spline.T, "ipopt_status": info.ipopt_status,
-        "iterations": info.iterations, "build_s": info.build_s, "solve_s": info.solve_s,
-        "eval_s": info.eval_s, "screen": info.screen,
-        "solver": info.solver, "solver_fallback": info.solver_fallback,
+        "kind": problem.kind,
+        "elastic_limits": options.elastic_limits,
+        "N": info.N,
+        "t_e": spline.T,
+        "ipopt_status": info.ipopt_status,
+        "iterations": info.iterations,
+        "build_s": info.build_s,
+        "solve_s": info.solve_s,
+        "eval_s": info.eval_s,
+        "screen": info.screen,
+        "solver": info.solver,
+        "solver_fallback": info.solver_fallback,
         "regularization": options.regularization,
         "limits": {n: np.asarray(limits[n]).tolist() for n in names},
         "shaper": info.shaper,
         **({"origin": dict(options.origin)} if options.origin else {}),
-    }  # fmt: skip
+    }
     traj = sample_trajectory(model, SplineSource(spline, problem, meta), dt=dt)
     violations = dense_check(model, traj.z, names, limits)
     ends = spline.derivatives(np.array([0.0, spline.T]))
-    bc = float(max(np.max(np.abs(ends[0, 0] - problem.x_start[0])),
-                   np.max(np.abs(ends[0, 1] - problem.x_end[0])),
-                   np.max(np.abs(ends[1:4]))))  # fmt: skip
+    bc = float(
+        max(
+            np.max(np.abs(ends[0, 0] - problem.x_start[0])),
+            np.max(np.abs(ends[0, 1] - problem.x_end[0])),
+            np.max(np.abs(ends[1:4])),
+        )
+    )
     dev = 0.0
     sigma = None
     if path is not None:
@@ -123,17 +141,31 @@ def make_result(
     if path is None:
         chain = PlanChain(spline, "q_A", t0=float(traj.t[0]))
     elif path.name == "line":  # the chain is kept for the straight line, whose ends say it all
-        chain = PlanChain(spline, "sigma", np.stack([path.points([0.0])[0], path.points([1.0])[0]]),
-                          t0=float(traj.t[0]))  # fmt: skip
+        chain = PlanChain(
+            spline,
+            "sigma",
+            np.stack([path.points([0.0])[0], path.points([1.0])[0]]),
+            t0=float(traj.t[0]),
+        )
     traj = dataclasses.replace(traj, sigma=sigma, chain=chain)
     return PlanResult(
-        kind=problem.kind, trajectory=traj, spline=spline, t_e=float(spline.T),
-        status=info.status, ipopt_status=info.ipopt_status,
-        iterations=info.iterations, build_s=info.build_s, solve_s=info.solve_s,
-        violations_pct=violations, boundary_error=bc, path_deviation_m=dev,
-        solution=info.solution, options=options, problem=problem,
+        kind=problem.kind,
+        trajectory=traj,
+        spline=spline,
+        t_e=float(spline.T),
+        status=info.status,
+        ipopt_status=info.ipopt_status,
+        iterations=info.iterations,
+        build_s=info.build_s,
+        solve_s=info.solve_s,
+        violations_pct=violations,
+        boundary_error=bc,
+        path_deviation_m=dev,
+        solution=info.solution,
+        options=options,
+        problem=problem,
         unshaped=info.unshaped if options.shaper is not None else None,
-    )  # fmt: skip
+    )
 
 
 def chattering(model: ReducedModel, result: PlanResult, *, active: float = 0.99) -> dict[str, int]:
@@ -147,12 +179,16 @@ def chattering(model: ReducedModel, result: PlanResult, *, active: float = 0.99)
     z = SplineSource(spl, result.problem, {}).flat_output(spl.knots[:-1])
     f = model.flat_outputs(z)
     lim = model.params.limits
-    ratio = np.maximum(np.max(np.abs(f["Q_A"]) / lim.Q_A, axis=1),
-                       np.max(np.abs(f["dQ_A"]) / lim.dQ_A, axis=1))  # fmt: skip
+    ratio = np.maximum(
+        np.max(np.abs(f["Q_A"]) / lim.Q_A, axis=1), np.max(np.abs(f["dQ_A"]) / lim.dQ_A, axis=1)
+    )
     on = ratio >= active
     du = np.diff(spl.u, axis=0)
     tiny = 1e-9 * max(float(np.max(np.abs(spl.u))), 1.0)
     s = np.sign(np.where(np.abs(du) > tiny, du, 0.0))
     flips = (s[1:] * s[:-1] < 0) & on[1:-1, None]
-    return {"active_intervals": int(on.sum()), "sign_changes": int(flips.sum()),
-            "components": int(spl.u.shape[1])}  # fmt: skip
+    return {
+        "active_intervals": int(on.sum()),
+        "sign_changes": int(flips.sum()),
+        "components": int(spl.u.shape[1]),
+    }

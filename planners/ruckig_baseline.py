@@ -40,7 +40,11 @@ def ruckig_trajectory(
     """
     rk = require("ruckig", "baselines", "the jerk-limited (Ruckig) baseline")
     InputParameter, Result, Ruckig, RuckigTrajectory = (
-        rk.InputParameter, rk.Result, rk.Ruckig, rk.Trajectory)  # fmt: skip
+        rk.InputParameter,
+        rk.Result,
+        rk.Ruckig,
+        rk.Trajectory,
+    )
 
     acc = np.asarray(max_acceleration, dtype=float).reshape(-1)
     if acc.shape != (3,) or not np.all(np.isfinite(acc)) or np.any(acc <= 0):
@@ -69,6 +73,11 @@ def ruckig_trajectory(
     z[3] = np.gradient(z[2], h, axis=0)
     z[4] = np.gradient(z[3], h, axis=0)
     z[1:, [0, -1]] = 0.0
-    meta = {"kind": "ruckig", "t_e": t_e, "max_acceleration": acc.tolist(),
-            "max_velocity": inp.max_velocity, "max_jerk": inp.max_jerk}  # fmt: skip
+    meta = {
+        "kind": "ruckig",
+        "t_e": t_e,
+        "max_acceleration": acc.tolist(),
+        "max_velocity": inp.max_velocity,
+        "max_jerk": inp.max_jerk,
+    }
     return trajectory_from_samples(model, t, z, meta)

@@ -64,11 +64,21 @@ def usable_warm_start(
         and options.shaper is not None
         and o.shaper.describe() == options.shaper.describe()
     )
-    if (warm_start.kind == kind and o.N == options.N and o.elastic_limits == options.elastic_limits
-            and same_bounds and same_shaper):  # fmt: skip
+    if (
+        warm_start.kind == kind
+        and o.N == options.N
+        and o.elastic_limits == options.elastic_limits
+        and same_bounds
+        and same_shaper
+    ):
         return warm_start
-    log.info("%s: the warm start is of another problem (%s, N = %d, elastic bounds %s): "
-             "starting cold", kind, warm_start.kind, o.N, o.elastic_limits)  # fmt: skip
+    log.info(
+        "%s: the warm start is of another problem (%s, N = %d, elastic bounds %s): starting cold",
+        kind,
+        warm_start.kind,
+        o.N,
+        o.elastic_limits,
+    )
     return None
 
 
@@ -152,22 +162,42 @@ FATROP_PATH_MARGIN = 0.01
 SOLVER_CACHE = 8
 
 
-def _cached_solver(model: ReducedModel, full: PointType, grid: Grid, P: Any, D: ca.DM,
-                   b: ca.DM, keep: IntArray, options: PlannerOptions, warm: bool,
-                   stages: StageLayout | None = None) -> ca.Function:  # fmt: skip
+def _cached_solver(
+    model: ReducedModel,
+    full: PointType,
+    grid: Grid,
+    P: Any,
+    D: ca.DM,
+    b: ca.DM,
+    keep: IntArray,
+    options: PlannerOptions,
+    warm: bool,
+    stages: StageLayout | None = None,
+) -> ca.Function:
     """:func:`nlp_solver` (with ``stages``: :func:`fatrop_solver` of that layout), built once
     per NLP and kept with the model's shared functions: the payload is the NLP's parameter, so
     a replan for another payload (same grid, same rows) reuses the solver instead of building
     it again (0.1-0.2 s at N = 200)."""
     h = hashlib.sha256()
-    for a in (P.data, P.indices, P.indptr, np.asarray(D.nonzeros()), np.asarray(b).ravel(),
-              keep, full.scale, full.lb, full.ub):  # fmt: skip
+    for a in (
+        P.data,
+        P.indices,
+        P.indptr,
+        np.asarray(D.nonzeros()),
+        np.asarray(b).ravel(),
+        keep,
+        full.scale,
+        full.lb,
+        full.ub,
+    ):
         h.update(np.ascontiguousarray(a).tobytes())
     # the library's key: two problems of one kind (two paths compiled into their rows) have
     # the same NLP structure but other rows
-    h.update(f"{full.key}|{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
-             f"{options.regularization}|{sorted(options.ipopt.items())}|"
-             f"{stages is not None}|{sorted(options.fatrop.items())}".encode())  # fmt: skip
+    h.update(
+        f"{full.key}|{full.g.name()}|{grid.N}|{grid.nw}|{warm}|{options.tol}|{options.max_iter}|"
+        f"{options.regularization}|{sorted(options.ipopt.items())}|"
+        f"{stages is not None}|{sorted(options.fatrop.items())}".encode()
+    )
     cache: OrderedDict[str, ca.Function] = model._shared.setdefault("nlp_solvers", OrderedDict())
     key = h.hexdigest()
     if key in cache:
@@ -246,8 +276,10 @@ def solve(
     if options.solver == "fatrop" and grid.shaped:
         fallback = "a shaped plan has no stage-wise layout (flexsim.planners.stagewise)"
     while True:
-        say(f"{problem.kind}: building the NLP (N = {N}, {grid.nw} variables, {keep.size} of "
-            f"{bounded.size} constraints)")  # fmt: skip
+        say(
+            f"{problem.kind}: building the NLP (N = {N}, {grid.nw} variables, {keep.size} of "
+            f"{bounded.size} constraints)"
+        )
         sol: dict[str, Any]
         if solver_used == "fatrop":
             lay = stage_layout(grid, P, problem.x_start, problem.x_end, rows, keep)
@@ -273,10 +305,12 @@ def solve(
             stats = solver.stats()
             status = "Solve_Succeeded" if stats["success"] else f"FATROP: {stats['return_status']}"
             # in the IPOPT layout, where every result is read
-            sol = {"x": lay.to_w(np.asarray(sol["x"]).ravel()),
-                   "g": lay.to_rows(np.asarray(sol["g"]).ravel())[keep],
-                   "lam_g": lay.to_rows(np.asarray(sol["lam_g"]).ravel())[keep],
-                   "lam_x": np.zeros(grid.nw)}  # fmt: skip
+            sol = {
+                "x": lay.to_w(np.asarray(sol["x"]).ravel()),
+                "g": lay.to_rows(np.asarray(sol["g"]).ravel())[keep],
+                "lam_g": lay.to_rows(np.asarray(sol["lam_g"]).ravel())[keep],
+                "lam_x": np.zeros(grid.nw),
+            }
         else:
             solver = _cached_solver(model, full, grid, P, D, b, keep, options, lam0 is not None)
             t1 = time.perf_counter()
@@ -286,8 +320,9 @@ def solve(
             if lam0 is not None and lamx0 is not None:
                 duals = {"lam_g0": lam0[keep], "lam_x0": lamx0}
             with interruptible():
-                sol = solver(x0=x0, p=theta, lbx=lbx, ubx=ubx, lbg=rows.lb[keep],
-                             ubg=rows.ub[keep], **duals)  # fmt: skip
+                sol = solver(
+                    x0=x0, p=theta, lbx=lbx, ubx=ubx, lbg=rows.lb[keep], ubg=rows.ub[keep], **duals
+                )
             stats = solver.stats()
             status = str(stats["return_status"])
         t0 = time.perf_counter()
@@ -295,14 +330,25 @@ def solve(
         solve_s += last_s
         iters += int(stats["iter_count"])
         xs = np.asarray(sol["x"]).ravel()
-        rounds.append({"rows": int(keep.size), "iterations": int(stats["iter_count"]),
-                       "status": status, "solver": solver_used})  # fmt: skip
+        rounds.append(
+            {
+                "rows": int(keep.size),
+                "iterations": int(stats["iter_count"]),
+                "status": status,
+                "solver": solver_used,
+            }
+        )
         if status != "Solve_Succeeded" and solver_used == "fatrop":
             # IPOPT, the reference, from the same start
-            log.warning("%s: FATROP did not converge (%s after %d iterations): solving with IPOPT",
-                        problem.kind, status, int(stats["iter_count"]))  # fmt: skip
-            fallback = (f"FATROP did not converge ({status} after {int(stats['iter_count'])} "
-                        "iterations)")  # fmt: skip
+            log.warning(
+                "%s: FATROP did not converge (%s after %d iterations): solving with IPOPT",
+                problem.kind,
+                status,
+                int(stats["iter_count"]),
+            )
+            fallback = (
+                f"FATROP did not converge ({status} after {int(stats['iter_count'])} iterations)"
+            )
             solver_used = "ipopt"
             continue
         if status != "Solve_Succeeded" and keep.size < bounded.size:
@@ -343,8 +389,9 @@ def solve(
     spline = ChainSpline(t_e * grid.Np / N, nodes, Vn.T / t_e**4)
     unshaped = spline
     if grid.shaped:
-        unshaped = ChainSpline.from_controls(t_e, problem.x_start,
-                                             (X_s * sc[4][:, None]).T / t_e**4)  # fmt: skip
+        unshaped = ChainSpline.from_controls(
+            t_e, problem.x_start, (X_s * sc[4][:, None]).T / t_e**4
+        )
     # where the (last round's) solve time went: CasADi's timers of the derivative callbacks,
     # the rest is IPOPT itself with MUMPS
     evals = {
@@ -352,10 +399,25 @@ def solve(
     }
     evals["ipopt_and_linear_solver"] = max(last_s - sum(evals.values()), 0.0)
     info = SolveInfo(
-        status=SolveStatus.from_ipopt(status), ipopt_status=status, iterations=iters,
-        build_s=build_s, solve_s=solve_s, eval_s=evals, screen=rounds, unshaped=unshaped,
-        solution={"x": xs, "lam_g": lam, "lam_x": lamx, "bounded": bounded, "T": t_e,
-                  "theta": model.payload, "solver": solver_used}, N=N, solver=solver_used,
+        status=SolveStatus.from_ipopt(status),
+        ipopt_status=status,
+        iterations=iters,
+        build_s=build_s,
+        solve_s=solve_s,
+        eval_s=evals,
+        screen=rounds,
+        unshaped=unshaped,
+        solution={
+            "x": xs,
+            "lam_g": lam,
+            "lam_x": lamx,
+            "bounded": bounded,
+            "T": t_e,
+            "theta": model.payload,
+            "solver": solver_used,
+        },
+        N=N,
+        solver=solver_used,
         solver_fallback=fallback,
-    )  # fmt: skip
+    )
     return float(spline.T), spline, info

@@ -52,15 +52,18 @@ def _grid_sizes(N: int, spread: float = SHAPER_GRID_RANGE) -> range:
     return range(max(4, N - span), N + span + 1)
 
 
-def _shaper_grid(shaper: Shaper, T: float, N: int,
-                 spread: float = SHAPER_GRID_RANGE) -> tuple[int, Shaper, IntArray]:  # fmt: skip
+def _shaper_grid(
+    shaper: Shaper, T: float, N: int, spread: float = SHAPER_GRID_RANGE
+) -> tuple[int, Shaper, IntArray]:
     """(N', quantized shaper, its delays in intervals): the grid size within ``spread`` of N
     (at least the range in which the shortest half period gains one interval, so a grid that
     fits exists) on which a chain of duration T puts the shaper's delays closest to whole
     intervals (largest relative frequency error over its modes; ties: closest to N)."""
     spread = _spread(shaper, T, N, spread)
-    best = min(_grid_sizes(N, spread), key=lambda n: (
-        round(shaper.frequency_error(shaper.quantized(T / n)[0]), 6), abs(n - N)))  # fmt: skip
+    best = min(
+        _grid_sizes(N, spread),
+        key=lambda n: (round(shaper.frequency_error(shaper.quantized(T / n)[0]), 6), abs(n - N)),
+    )
     q, shifts = shaper.quantized(T / best)
     return best, q, shifts
 
@@ -118,8 +121,15 @@ def _duration_estimate(
         if last == (Nc, shifts.tolist()):
             break  # the same coarse problem again
         last = (Nc, shifts.tolist())
-        _, _, info = solve(problem, model, dataclasses.replace(options, N=Nc), T_guess=T_guess,
-                           progress=progress, shifts=shifts, weights=q.amplitudes)  # fmt: skip
+        _, _, info = solve(
+            problem,
+            model,
+            dataclasses.replace(options, N=Nc),
+            T_guess=T_guess,
+            progress=progress,
+            shifts=shifts,
+            weights=q.amplitudes,
+        )
         iters += info.iterations
         T_found = float(info.unshaped.T)
         moved = abs(T_found / T - 1.0)
@@ -173,16 +183,31 @@ def solve_shaped(
     for round_ in range(max_rounds):
         opt_n = dataclasses.replace(options, N=N)
         guess_T = T_guess if initial is None and ws is None else T_q
-        t_e, spline, info = solve(problem, model, opt_n, T_guess=guess_T, warm_start=ws,
-                                  initial=initial, progress=progress, shifts=shifts,
-                                  weights=q.amplitudes)  # fmt: skip
+        t_e, spline, info = solve(
+            problem,
+            model,
+            opt_n,
+            T_guess=guess_T,
+            warm_start=ws,
+            initial=initial,
+            progress=progress,
+            shifts=shifts,
+            weights=q.amplitudes,
+        )
         for k in total:
             total[k] += getattr(info, k)
         T_u = float(info.unshaped.T)
         used = q.time_scaled(T_u / N / h_q)
         err = shaper.frequency_error(used)
-        rounds.append({"N": N, "shifts": shifts.tolist(), "t_e": t_e, "frequency_error": err,
-                       "iterations": info.iterations})  # fmt: skip
+        rounds.append(
+            {
+                "N": N,
+                "shifts": shifts.tolist(),
+                "t_e": t_e,
+                "frequency_error": err,
+                "iterations": info.iterations,
+            }
+        )
         if err <= SHAPER_FREQUENCY_TOLERANCE or round_ == max_rounds - 1:
             break
         # the same delays in intervals on the grid that fits the duration found
@@ -201,8 +226,12 @@ def solve_shaped(
             "requested": shaper.describe(),
         },
     }
-    record = {**used.describe(), "requested": shaper.describe(), "rounds": rounds,
-              "frequency_error": err}  # fmt: skip
+    record = {
+        **used.describe(),
+        "requested": shaper.describe(),
+        "rounds": rounds,
+        "frequency_error": err,
+    }
     info = dataclasses.replace(info, N=N, shaper=record, solution=solution, **total)
     return t_e, spline, info
 
@@ -219,11 +248,13 @@ def solve_refined(
     """:func:`solve` with mesh refinement (``options.coarse_N``); iterations and times summed.
     With a shaper, :func:`solve_shaped`."""
     if options.shaper is not None:
-        return solve_shaped(problem, model, options, T_guess=T_guess, warm_start=warm_start,
-                            progress=progress)  # fmt: skip
+        return solve_shaped(
+            problem, model, options, T_guess=T_guess, warm_start=warm_start, progress=progress
+        )
     if warm_start is not None or options.coarse_N is None or options.coarse_N >= options.N:
-        return solve(problem, model, options, T_guess=T_guess, warm_start=warm_start,
-                     progress=progress)  # fmt: skip
+        return solve(
+            problem, model, options, T_guess=T_guess, warm_start=warm_start, progress=progress
+        )
     stages = [options.N]
     while stages[-1] // 2 >= options.coarse_N:
         stages.append(stages[-1] // 2)
@@ -231,13 +262,15 @@ def solve_refined(
     total: dict[str, Any] = {"iterations": 0, "build_s": 0.0, "solve_s": 0.0, "stages": []}
     for n in reversed(stages):
         opt_n = dataclasses.replace(options, N=n)
-        t_e, spline, info = solve(problem, model, opt_n, T_guess=T_guess, initial=initial,
-                                  progress=progress)  # fmt: skip
+        t_e, spline, info = solve(
+            problem, model, opt_n, T_guess=T_guess, initial=initial, progress=progress
+        )
         total["iterations"] += info.iterations
         total["build_s"] += info.build_s
         total["solve_s"] += info.solve_s
         total["stages"].append({"N": n, "t_e": t_e, "iterations": info.iterations})
         initial = info.unshaped
-    info = dataclasses.replace(info, **{k: total[k] for k in ("iterations", "build_s", "solve_s",
-                                                              "stages")})  # fmt: skip
+    info = dataclasses.replace(
+        info, **{k: total[k] for k in ("iterations", "build_s", "solve_s", "stages")}
+    )
     return t_e, spline, info

@@ -153,8 +153,14 @@ def _stage_of_points(N: int) -> IntArray:
     return np.concatenate([n, n, [N]]).astype(np.int64)
 
 
-def stage_layout(grid: Grid, P: scipy.sparse.csr_matrix, x_start: FloatArray,
-                 x_end: FloatArray, rows: Rows, keep: IntArray) -> StageLayout:  # fmt: skip
+def stage_layout(
+    grid: Grid,
+    P: scipy.sparse.csr_matrix,
+    x_start: FloatArray,
+    x_end: FloatArray,
+    rows: Rows,
+    keep: IntArray,
+) -> StageLayout:
     """The stage-wise NLP of the IPOPT layout ``grid`` (its point map ``P``, bound rows
     ``rows`` of which ``keep`` are used) with the rest states ``x_start``, ``x_end`` (4, d)."""
     if grid.shaped:
@@ -181,14 +187,29 @@ def stage_layout(grid: Grid, P: scipy.sparse.csr_matrix, x_start: FloatArray,
     lb[row_of[kept_pts]] = rows.lb[grid.n_lin + kept_pts]
     ub[row_of[kept_pts]] = rows.ub[grid.n_lin + kept_pts]
     D, b = _linear_rows(ix, n_rows, start, n_gap, grid.scale, x_start, x_end)
-    return StageLayout(grid, ix, tuple(int(v) for v in n_fix + n_pts),
-                       _point_map(ix, P, stage_pt), D, b, row_of, lb, ub,
-                       _variation(ix))  # fmt: skip
+    return StageLayout(
+        grid,
+        ix,
+        tuple(int(v) for v in n_fix + n_pts),
+        _point_map(ix, P, stage_pt),
+        D,
+        b,
+        row_of,
+        lb,
+        ub,
+        _variation(ix),
+    )
 
 
-def _linear_rows(ix: StageIndex, n_rows: int, start: IntArray, n_gap: IntArray,
-                 scale: FloatArray, x_start: FloatArray,
-                 x_end: FloatArray) -> tuple[scipy.sparse.csr_matrix, FloatArray]:  # fmt: skip
+def _linear_rows(
+    ix: StageIndex,
+    n_rows: int,
+    start: IntArray,
+    n_gap: IntArray,
+    scale: FloatArray,
+    x_start: FloatArray,
+    x_end: FloatArray,
+) -> tuple[scipy.sparse.csr_matrix, FloatArray]:
     """Dynamics (the exact chain steps of :meth:`Grid.linear_constraints`, each row written
     ``x_(k+1) - F(x_k, u_k)``), ``T_(k+1) = T_k``, ``P_(k+1) = V_k``, the rest conditions and
     ``P_0 = 0``, at their positions among all ``n_rows`` rows (``start``: each stage's first
@@ -206,8 +227,9 @@ def _linear_rows(ix: StageIndex, n_rows: int, start: IntArray, n_gap: IntArray,
         cols.append(c)
         vals.append(np.broadcast_to(np.asarray(v, dtype=float), r.shape).ravel())
 
-    k, j, i = (a.ravel() for a in np.meshgrid(np.arange(N), np.arange(4), np.arange(d),
-                                              indexing="ij"))  # fmt: skip
+    k, j, i = (
+        a.ravel() for a in np.meshgrid(np.arange(N), np.arange(4), np.arange(d), indexing="ij")
+    )
     r = start[k] + j * d + i  # stage k's first rows: x_(k+1)'s S components, in z's order
     add(r, ix.iS(k + 1, j, i), 1.0)
     for jj in range(4):
@@ -233,8 +255,9 @@ def _linear_rows(ix: StageIndex, n_rows: int, start: IntArray, n_gap: IntArray,
     return D, rhs
 
 
-def _point_map(ix: StageIndex, P: scipy.sparse.csr_matrix,
-               stage_pt: IntArray) -> scipy.sparse.csr_matrix:  # fmt: skip
+def _point_map(
+    ix: StageIndex, P: scipy.sparse.csr_matrix, stage_pt: IntArray
+) -> scipy.sparse.csr_matrix:
     """The IPOPT point map with its columns moved to the stage of each point: T to T_k, S_k to
     the stage's S, the interval's own control to V_k, the one before to P_k."""
     d, N = ix.d, ix.N
@@ -265,7 +288,9 @@ def _variation(ix: StageIndex) -> scipy.sparse.csr_matrix:
     k, i = (a.ravel() for a in np.meshgrid(np.arange(1, ix.N), np.arange(ix.d), indexing="ij"))
     r = np.arange(k.size)
     return scipy.sparse.csr_matrix(
-        (np.concatenate([np.ones(r.size), -np.ones(r.size)]),
-         (np.concatenate([r, r]), np.concatenate([ix.iV(k, i), ix.iP(k, i)]))),
+        (
+            np.concatenate([np.ones(r.size), -np.ones(r.size)]),
+            (np.concatenate([r, r]), np.concatenate([ix.iV(k, i), ix.iP(k, i)])),
+        ),
         shape=(r.size, ix.nz),
-    )  # fmt: skip
+    )

@@ -43,19 +43,34 @@ class ToppraResult:
 
 
 def plan_toppra(
-    model: ReducedModel, path: Path, *, elastic_limits: bool = True, gridpoints: int = 400,
+    model: ReducedModel,
+    path: Path,
+    *,
+    elastic_limits: bool = True,
+    gridpoints: int = 400,
     dt: float = 4e-4,
-) -> ToppraResult:  # fmt: skip
+) -> ToppraResult:
     """Time-optimal second-order parametrisation of the TCP ``path`` with TOPP-RA."""
     ss = np.linspace(0.0, 1.0, 401)
-    return _toppra(model, ss, model.kinematics.ik(path.points(ss)), elastic_limits=elastic_limits,
-                   gridpoints=gridpoints, dt=dt)  # fmt: skip
+    return _toppra(
+        model,
+        ss,
+        model.kinematics.ik(path.points(ss)),
+        elastic_limits=elastic_limits,
+        gridpoints=gridpoints,
+        dt=dt,
+    )
 
 
 def plan_toppra_joint(
-    model: ReducedModel, q_start: np.ndarray, q_end: np.ndarray, *, elastic_limits: bool = True,
-    gridpoints: int = 400, dt: float = 4e-4,
-) -> ToppraResult:  # fmt: skip
+    model: ReducedModel,
+    q_start: np.ndarray,
+    q_end: np.ndarray,
+    *,
+    elastic_limits: bool = True,
+    gridpoints: int = 400,
+    dt: float = 4e-4,
+) -> ToppraResult:
     """The same along the straight line in joint space from ``q_start`` to ``q_end`` (the
     point-to-point baseline: TOPP-RA needs a path)."""
     q0, q1 = np.asarray(q_start, dtype=float), np.asarray(q_end, dtype=float)
@@ -69,8 +84,15 @@ def toppra_trajectory(model: ReducedModel, result: ToppraResult) -> Trajectory:
     the sampled acceleration (spikes where it jumps, at every grid point of the solution) and
     the ends at rest (its acceleration jumps to 0 there too)."""
     dt = float(result.t[1] - result.t[0])
-    z = np.stack([result.q_A, result.dq_A, result.ddq_A, np.zeros_like(result.q_A),
-                  np.zeros_like(result.q_A)])  # fmt: skip
+    z = np.stack(
+        [
+            result.q_A,
+            result.dq_A,
+            result.ddq_A,
+            np.zeros_like(result.q_A),
+            np.zeros_like(result.q_A),
+        ]
+    )
     z[2, [0, -1]] = 0.0
     z[1, [0, -1]] = 0.0
     z[3] = np.gradient(z[2], dt, axis=0)
@@ -85,9 +107,14 @@ def toppra_trajectory(model: ReducedModel, result: ToppraResult) -> Trajectory:
 
 
 def _toppra(
-    model: ReducedModel, ss: np.ndarray, q: np.ndarray, *, elastic_limits: bool,
-    gridpoints: int, dt: float,
-) -> ToppraResult:  # fmt: skip
+    model: ReducedModel,
+    ss: np.ndarray,
+    q: np.ndarray,
+    *,
+    elastic_limits: bool,
+    gridpoints: int,
+    dt: float,
+) -> ToppraResult:
     lim = model.params.limits
     gear = model.params.drives.gear_ratio
     spline = toppra.SplineInterpolator(ss, q)
@@ -100,14 +127,21 @@ def _toppra(
     cons: list[Any] = [
         toppra.constraint.JointVelocityConstraint(np.column_stack([-lim.dq_M, lim.dq_M])),
         toppra.constraint.JointTorqueConstraint(
-            inverse_dynamics, np.column_stack([-lim.Q_M_motor * gear, lim.Q_M_motor * gear]),
-            zero),
-    ]  # fmt: skip
+            inverse_dynamics, np.column_stack([-lim.Q_M_motor * gear, lim.Q_M_motor * gear]), zero
+        ),
+    ]
     if elastic_limits:
-        cons.append(toppra.constraint.JointTorqueConstraint(
-            inverse_dynamics, np.column_stack([-lim.Q_A, lim.Q_A]), zero))  # fmt: skip
-    algo = toppra.algorithm.TOPPRA(cons, spline, gridpoints=np.linspace(0, 1, gridpoints + 1),
-                                   parametrizer="ParametrizeConstAccel")  # fmt: skip
+        cons.append(
+            toppra.constraint.JointTorqueConstraint(
+                inverse_dynamics, np.column_stack([-lim.Q_A, lim.Q_A]), zero
+            )
+        )
+    algo = toppra.algorithm.TOPPRA(
+        cons,
+        spline,
+        gridpoints=np.linspace(0, 1, gridpoints + 1),
+        parametrizer="ParametrizeConstAccel",
+    )
     traj = algo.compute_trajectory(0.0, 0.0)
     if traj is None:
         raise RuntimeError("TOPP-RA found no feasible parametrisation of the path")
@@ -120,9 +154,11 @@ def _toppra(
     d4 = np.gradient(d3, dt, axis=0)
     true = model.flat_outputs(np.stack([qa, dqa, ddqa, d3, d4]))  # eq. (16) with the jumps
     checks = {
-        "d3q_A": (d3, lim.d3q_A), "dQ_A": (dQ_A, lim.dQ_A),
-        "Q_M_motor": (true["Q_M_motor"], lim.Q_M_motor), "Q_A": (Q_A, lim.Q_A),
+        "d3q_A": (d3, lim.d3q_A),
+        "dQ_A": (dQ_A, lim.dQ_A),
+        "Q_M_motor": (true["Q_M_motor"], lim.Q_M_motor),
+        "Q_A": (Q_A, lim.Q_A),
         "dq_M": (dqa, lim.dq_M),
-    }  # fmt: skip
+    }
     viol = {k: float(100.0 * (np.max(np.abs(v) / b) - 1.0)) for k, (v, b) in checks.items()}
     return ToppraResult(t_e, t, qa, dqa, ddqa, viol)

@@ -69,14 +69,22 @@ class Grid:
     point to nodes m_i apart in the Hessian: MUMPS took 0.7 s per iteration there, against
     0.02 s without shaping.)"""
 
-    def __init__(self, d: int, N: int, scale: FloatArray, T_guess: float,
-                 shifts: ArrayLike = (0,), weights: ArrayLike = (1.0,)) -> None:  # fmt: skip
+    def __init__(
+        self,
+        d: int,
+        N: int,
+        scale: FloatArray,
+        T_guess: float,
+        shifts: ArrayLike = (0,),
+        weights: ArrayLike = (1.0,),
+    ) -> None:
         self.d, self.N, self.scale, self.T_guess = d, N, scale, T_guess
         self.shifts = np.asarray(shifts, dtype=np.int64).reshape(-1)
         self.weights = np.asarray(weights, dtype=float).reshape(-1)
         if self.shifts.shape != self.weights.shape or self.shifts.min() < 0:
-            raise InputError(f"bad shaper shifts {self.shifts.tolist()} / weights "
-                             f"{self.weights.tolist()}")  # fmt: skip
+            raise InputError(
+                f"bad shaper shifts {self.shifts.tolist()} / weights {self.weights.tolist()}"
+            )
         self.shaped = self.shifts.size > 1 or int(self.shifts[0]) != 0
         self.Np = N + int(self.shifts.max())
         self.nx = d * N if self.shaped else 0  # x's own controls
@@ -101,12 +109,16 @@ class Grid:
         d, Np = self.d, self.Np
         nS = 4 * d * (Np + 1)
         nV = d * Np
-        return (float(w[0]), w[1 : 1 + nS].reshape(4 * d, Np + 1, order="F"),
-                w[1 + nS : 1 + nS + nV].reshape(d, Np, order="F"),
-                w[1 + nS + nV : 1 + nS + nV + self.nx].reshape(d, -1, order="F"))  # fmt: skip
+        return (
+            float(w[0]),
+            w[1 : 1 + nS].reshape(4 * d, Np + 1, order="F"),
+            w[1 + nS : 1 + nS + nV].reshape(d, Np, order="F"),
+            w[1 + nS + nV : 1 + nS + nV + self.nx].reshape(d, -1, order="F"),
+        )
 
-    def join(self, T: float, S: FloatArray, V: FloatArray, X: FloatArray | None = None
-             ) -> FloatArray:  # fmt: skip
+    def join(
+        self, T: float, S: FloatArray, V: FloatArray, X: FloatArray | None = None
+    ) -> FloatArray:
         """The decision vector of T~, S~, V~ (and X~ on a shaped grid)."""
         parts = [np.array([T]), S.reshape(-1, order="F"), V.reshape(-1, order="F")]
         if self.shaped:
@@ -132,8 +144,9 @@ class Grid:
         d, N, Np, sc = self.d, self.N, self.Np, self.scale
         A, B = chain_matrices(1.0 / N)
         # one row per (interval k, derivative j, component i), in this order
-        k, j, i = (a.ravel() for a in np.meshgrid(np.arange(Np), np.arange(4), np.arange(d),
-                                                  indexing="ij"))  # fmt: skip
+        k, j, i = (
+            a.ravel() for a in np.meshgrid(np.arange(Np), np.arange(4), np.arange(d), indexing="ij")
+        )
         r = np.arange(k.size)
         rows, cols, vals = [], [], []
         for jj in range(4):
@@ -184,9 +197,11 @@ class Grid:
         n = np.arange(Np)
         last = np.array([Np - 1])
         # (points, their state node, control, left control, state and control weights)
-        groups = [(n, n, n, np.maximum(n - 1, 0), I4, zero),
-                  (Np + n, n, n, n, Ah, Bh),
-                  (np.array([2 * Np]), np.array([Np]), last, last, I4, zero)]  # fmt: skip
+        groups = [
+            (n, n, n, np.maximum(n - 1, 0), I4, zero),
+            (Np + n, n, n, n, Ah, Bh),
+            (np.array([2 * Np]), np.array([Np]), last, last, I4, zero),
+        ]
         rows: list[IntArray] = []
         cols: list[IntArray] = []
         vals: list[FloatArray] = []
@@ -267,8 +282,7 @@ class Rows:
         return np.intersect1d(self.bounded, np.flatnonzero(gap < margin))
 
 
-def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
-                jerk_is_state: bool) -> Rows:  # fmt: skip
+def row_bounds(full: PointType, names: Sequence[str], grid: Grid, jerk_is_state: bool) -> Rows:
     N = grid.Np  # the points are y's
     lb_node, ub_node = point_bounds(full, names, left=True)
     lb_end, ub_end = point_bounds(full, names, left=False)
@@ -277,10 +291,12 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
     # next node would be active together with dependent gradients (no LICQ for IPOPT).
     lb_mid, ub_mid = point_bounds(full, names, left=False, skip=("d3q_A",) if jerk_is_state else ())
     # nodes 0..N-1 (node 0 without a left side), N mid-points, the final node
-    lb = np.concatenate([np.zeros(grid.n_lin), lb_end, np.tile(lb_node, N - 1),
-                         np.tile(lb_mid, N), lb_end])  # fmt: skip
-    ub = np.concatenate([np.zeros(grid.n_lin), ub_end, np.tile(ub_node, N - 1),
-                         np.tile(ub_mid, N), ub_end])  # fmt: skip
+    lb = np.concatenate(
+        [np.zeros(grid.n_lin), lb_end, np.tile(lb_node, N - 1), np.tile(lb_mid, N), lb_end]
+    )
+    ub = np.concatenate(
+        [np.zeros(grid.n_lin), ub_end, np.tile(ub_node, N - 1), np.tile(ub_mid, N), ub_end]
+    )
     # dQ_A is never left out: between a 185 and a 180 N m bound on Q_A its active arcs moved
     # (PTPTOM: a node at 4 % of the bound before, at the bound after), the others' did not;
     # nor is d2Q_A, its derivative
@@ -294,8 +310,14 @@ def row_bounds(full: PointType, names: Sequence[str], grid: Grid,
     return Rows(grid.n_lin, full.m, lb, ub, screenable)
 
 
-def row_values(full: PointType, P: scipy.sparse.csr_matrix, D: ca.DM, b: ca.DM,
-                w: FloatArray, theta: FloatArray) -> FloatArray:  # fmt: skip
+def row_values(
+    full: PointType,
+    P: scipy.sparse.csr_matrix,
+    D: ca.DM,
+    b: ca.DM,
+    w: FloatArray,
+    theta: FloatArray,
+) -> FloatArray:
     """Every constraint row at the decision vector ``w`` and point parameters ``theta``
     (payload, then the problem's param), the point rows divided by their bounds (as in the
     NLP)."""
@@ -312,15 +334,25 @@ def describe_row(
 ) -> str:
     """Human-readable name of constraint row ``i`` (``N``: intervals of the points' grid,
     ``names``: the point's bounded quantities, :attr:`PointType.names`)."""
-    corner = ["beam 1 M_in + M_out", "beam 1 M_in - M_out", "beam 2 M_in + M_out",
-              "beam 2 M_in - M_out"]  # fmt: skip
-    labels = [lab for n in names
-              for lab in (corner if n == CORNER else [f"{n}[{a}]" for a in range(3)])]  # fmt: skip
+    corner = [
+        "beam 1 M_in + M_out",
+        "beam 1 M_in - M_out",
+        "beam 2 M_in + M_out",
+        "beam 2 M_in - M_out",
+    ]
+    labels = [
+        lab for n in names for lab in (corner if n == CORNER else [f"{n}[{a}]" for a in range(3)])
+    ]
     if i < n_lin:
         return "dynamics or boundary condition"
     pt, row = divmod(i - n_lin, per_point)
-    where = (f"node {pt}" if pt < N else f"mid-point of interval {pt - N}"
-             if pt < 2 * N else "final node")  # fmt: skip
+    where = (
+        f"node {pt}"
+        if pt < N
+        else f"mid-point of interval {pt - N}"
+        if pt < 2 * N
+        else "final node"
+    )
     n_left = 3 * len(CONTROL_DEPENDENT)
     if row >= per_point - n_left:
         k, a = divmod(row - per_point + n_left, 3)

@@ -71,8 +71,9 @@ def test_with_payload_shares_compiled_code_and_matches_a_fresh_build(
 ) -> None:
     heavy = model.with_payload(3.0, 0.05)
     assert heavy.flat_compiled is model.flat_compiled  # nothing built or compiled again
-    fresh = build_reduced_model(with_overrides(params, {"payload.mass": 3.0,
-                                                        "payload.com_offset": 0.05}))  # fmt: skip
+    fresh = build_reduced_model(
+        with_overrides(params, {"payload.mass": 3.0, "payload.com_offset": 0.05})
+    )
     rng = np.random.default_rng(0)
     z = rng.uniform(-1, 1, (5, 20, 3))
     a, b = heavy.flat_outputs(z), fresh.flat_outputs(z)
@@ -86,8 +87,9 @@ def test_identification_on_the_reduced_plant_finds_the_known_payload(
     model: ReducedModel, plan: Trajectory, mass: float, offset: float
 ) -> None:
     opts = SimOptions(settle=0.3, hold=0.0)
-    run = simulate(ReducedPlant(model.with_payload(mass, offset)), make_controller("ac", model),
-                   plan, opts)  # fmt: skip
+    run = simulate(
+        ReducedPlant(model.with_payload(mass, offset)), make_controller("ac", model), plan, opts
+    )
     est = identify_payload(model, *_settle_data(run, opts), T)
     assert abs(est.mass - mass) < 0.02, est
     assert est.mass_sigma < 0.05
@@ -151,8 +153,13 @@ def test_the_run_does_not_depend_on_the_compute_time(model: ReducedModel, plan: 
     tight = AdaptOptions(budget=1e-6, latency=0.25)
     same = simulate(ReducedPlant(plant), law, plan, opts, adapter=PayloadAdapter(law, plan, tight))
     np.testing.assert_array_equal(same["q_M"], base["q_M"])
-    late = simulate(ReducedPlant(plant), law, plan, opts,
-                    adapter=PayloadAdapter(law, plan, AdaptOptions(latency=1e-3)))  # fmt: skip
+    late = simulate(
+        ReducedPlant(plant),
+        law,
+        plan,
+        opts,
+        adapter=PayloadAdapter(law, plan, AdaptOptions(latency=1e-3)),
+    )
     rec = late.meta["adaptation"]
     assert not rec["fell_back"] and rec["late_s"] > 0 and rec["latency_s"] == 1e-3
     with pytest.raises(ValueError, match="latency must be"):
@@ -171,8 +178,9 @@ def test_a_failed_identification_runs_the_nominal_plan(
     law = make_controller("ac", model)
     opts = SimOptions(settle=0.6, hold=0.2)
     nominal = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts)
-    run = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
-                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    run = simulate(
+        ReducedPlant(model.with_payload(2.0)), law, plan, opts, adapter=PayloadAdapter(law, plan)
+    )
     rec = run.meta["adaptation"]
     assert rec["fell_back"] and "torque limit" in rec["reason"]
     np.testing.assert_array_equal(run["q_M"], nominal["q_M"])  # exactly the nominal run
@@ -206,8 +214,9 @@ def test_a_payload_with_no_safe_plan_holds_the_start(
         monkeypatch.setattr(PlanFamily, "plan_for", infeasible)
     law = make_controller("ac", model)
     opts = SimOptions(settle=0.6, hold=0.2)
-    run = simulate(ReducedPlant(model.with_payload(2.0)), law, plan, opts,
-                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    run = simulate(
+        ReducedPlant(model.with_payload(2.0)), law, plan, opts, adapter=PayloadAdapter(law, plan)
+    )
     rec = run.meta["adaptation"]
     assert rec["held"] and not rec["fell_back"], rec
     assert ("rated" if why == "beyond the rating" else "a test") in rec["reason"]
@@ -232,8 +241,9 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
     opts = SimOptions(settle=0.6, hold=1.0, noise=SensorNoise(acc=0.05), record_qpos=False)
     robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=3.0))
     nominal = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts)
-    adaptive = simulate(MjcfPlant(robot, record_qpos=False), law, plan, opts,
-                        adapter=PayloadAdapter(law, plan))  # fmt: skip
+    adaptive = simulate(
+        MjcfPlant(robot, record_qpos=False), law, plan, opts, adapter=PayloadAdapter(law, plan)
+    )
     rec = adaptive.meta["adaptation"]
     assert not rec["fell_back"], rec
     assert abs(rec["payload_identified_kg"] - 3.0) <= 0.15
@@ -245,8 +255,13 @@ def test_adaptive_run_removes_most_of_a_3kg_payloads_vibration(
 
 def test_the_nominal_payload_keeps_the_plan(model: ReducedModel, plan: Trajectory) -> None:
     law = make_controller("ac", model)
-    run = simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.6, hold=0.0),
-                   adapter=PayloadAdapter(law, plan))  # fmt: skip
+    run = simulate(
+        ReducedPlant(model),
+        law,
+        plan,
+        SimOptions(settle=0.6, hold=0.0),
+        adapter=PayloadAdapter(law, plan),
+    )
     rec = run.meta["adaptation"]
     assert rec["elastic_margin"] < 1e-3 and abs(rec["t_e_adapted"] / plan.duration - 1) < 1e-3
 
@@ -254,8 +269,13 @@ def test_the_nominal_payload_keeps_the_plan(model: ReducedModel, plan: Trajector
 def test_adaptation_needs_room_in_the_settle_phase(model: ReducedModel, plan: Trajectory) -> None:
     law = make_controller("ac", model)
     with pytest.raises(ValueError, match="settle phase longer"):
-        simulate(ReducedPlant(model), law, plan, SimOptions(settle=0.5, hold=0.0),
-                 adapter=PayloadAdapter(law, plan))  # fmt: skip
+        simulate(
+            ReducedPlant(model),
+            law,
+            plan,
+            SimOptions(settle=0.5, hold=0.0),
+            adapter=PayloadAdapter(law, plan),
+        )
 
 
 @pytest.mark.parametrize("kind", ["pctom", pytest.param("ptptom", marks=pytest.mark.slow)])
@@ -284,8 +304,13 @@ def test_a_mode_aware_plan_is_planned_again_for_the_identified_payload(
     law = make_controller("ac", model)
     robot = build_robot(params, MjcfOptions(timestep=4e-4, payload=2.0))
     solved = PayloadAdapter(law, nominal, AdaptOptions(family_step=None))  # in full
-    run = simulate(MjcfPlant(robot, record_qpos=False), law, nominal,
-                   SimOptions(settle=0.6, hold=0.6, record_qpos=False), adapter=solved)  # fmt: skip
+    run = simulate(
+        MjcfPlant(robot, record_qpos=False),
+        law,
+        nominal,
+        SimOptions(settle=0.6, hold=0.6, record_qpos=False),
+        adapter=solved,
+    )
     rec = run.meta["adaptation"]
     assert not rec["fell_back"] and rec["replan"].startswith("planned again")
     assert run.duration == pytest.approx(rec["t_e_replanned"])

@@ -22,8 +22,13 @@ CASES = tomllib.loads(DATA.read_text())["case"]
 
 
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "flexsim", *args], capture_output=True,
-                          text=True, timeout=300, env=env)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "flexsim", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -32,11 +37,28 @@ def good(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("good")
     poly, run = d / "poly.npz", d / "run.npz"
     assert _cli("plan", "poly", "--duration", "0.5", "--out", str(poly), "-q").returncode == 0
-    res = _cli("simulate", str(poly), "--controller", "pd", "--plant", "reduced", "--hold",
-               "0.05", "--settle", "0.05", "--out", str(run), "-q")  # fmt: skip
+    res = _cli(
+        "simulate",
+        str(poly),
+        "--controller",
+        "pd",
+        "--plant",
+        "reduced",
+        "--hold",
+        "0.05",
+        "--settle",
+        "0.05",
+        "--out",
+        str(run),
+        "-q",
+    )
     assert res.returncode == 0, res.stderr
-    return {"poly": poly, "runlog": run, "params": models_dir() / "elrob.toml",
-            "spec": models_dir() / "mismatch.toml"}  # fmt: skip
+    return {
+        "poly": poly,
+        "runlog": run,
+        "params": models_dir() / "elrob.toml",
+        "spec": models_dir() / "mismatch.toml",
+    }
 
 
 def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
@@ -100,8 +122,9 @@ def _make(spec: dict[str, Any], folder: Path, good: dict[str, Path]) -> None:
     if "rest_for" in spec:  # consistent (at rest), just long
         keep = {k: v for k, v in arrays.items() if k == "meta" or (v.ndim == 2 and k != "chain_u")}
         pose = ("meta", "q_A", "q_M", "Q_M", "Q_A", "tcp")  # the rest are derivatives: zero
-        arrays = {k: v if k == "meta" else np.stack([v[0], v[0]]) * (k in pose)
-                  for k, v in keep.items()}  # fmt: skip
+        arrays = {
+            k: v if k == "meta" else np.stack([v[0], v[0]]) * (k in pose) for k, v in keep.items()
+        }
         arrays["t"] = np.array([0.0, spec["rest_for"]])
     np.savez(target, **arrays)
 
@@ -117,8 +140,11 @@ def _save_claiming(
         for k, v in arrays.items():
             buf = io.BytesIO()
             if k == key:
-                header = {"descr": np.lib.format.dtype_to_descr(v.dtype),
-                          "fortran_order": False, "shape": shape}  # fmt: skip
+                header = {
+                    "descr": np.lib.format.dtype_to_descr(v.dtype),
+                    "fortran_order": False,
+                    "shape": shape,
+                }
                 np.lib.format.write_array_header_1_0(buf, header)
                 buf.write(np.ascontiguousarray(v).tobytes())
             else:
@@ -129,10 +155,13 @@ def _save_claiming(
 @pytest.mark.parametrize("case", CASES, ids=[c["name"] for c in CASES])
 def test_bad_input(case: dict[str, Any], good: dict[str, Path], tmp_path: Path) -> None:
     _make(case["make"], tmp_path, good)
-    args = [a.replace("{dir}", str(tmp_path)).replace("{poly}", str(good["poly"]))
-            for a in case["args"]]  # fmt: skip
-    env = {**os.environ, **{k: v.replace("{dir}", str(tmp_path))
-                            for k, v in case.get("env", {}).items()}}  # fmt: skip
+    args = [
+        a.replace("{dir}", str(tmp_path)).replace("{poly}", str(good["poly"])) for a in case["args"]
+    ]
+    env = {
+        **os.environ,
+        **{k: v.replace("{dir}", str(tmp_path)) for k, v in case.get("env", {}).items()},
+    }
     res = _cli(*args, env=env)
     assert res.returncode == case["exit"], (res.returncode, res.stderr)
     assert "Traceback" not in res.stderr

@@ -21,8 +21,12 @@ PLANS = ("flexsim.planners.cases",)
 def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A copy of the installed ``flexsim`` package (links followed) to edit."""
     root = tmp_path_factory.mktemp("src")
-    shutil.copytree(Path(flexsim.__file__).parent, root / "flexsim", symlinks=False,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.xml"))  # fmt: skip
+    shutil.copytree(
+        Path(flexsim.__file__).parent,
+        root / "flexsim",
+        symlinks=False,
+        ignore=shutil.ignore_patterns("__pycache__", "*.xml"),
+    )
     return root
 
 
@@ -33,17 +37,30 @@ def _rel(root: Path, files: list[Path]) -> set[str]:
 def test_closures_hold_what_the_cached_objects_are_built_from(tree: Path) -> None:
     rows = _rel(tree, source_closure(*POINT_ROWS, root=tree))
     # the flatness map and the chain rule (flexsim.symbolic), the model and the path
-    for f in ("flexsim/__init__.py", "flexsim/planners/__init__.py", "flexsim/symbolic.py",
-              "flexsim/reduced.py", "flexsim/kinematics.py", "flexsim/path.py",
-              "flexsim/params.py", "flexsim/codegen.py", "flexsim/planners/points.py",
-              "flexsim/planners/problems.py"):  # fmt: skip
+    for f in (
+        "flexsim/__init__.py",
+        "flexsim/planners/__init__.py",
+        "flexsim/symbolic.py",
+        "flexsim/reduced.py",
+        "flexsim/kinematics.py",
+        "flexsim/path.py",
+        "flexsim/params.py",
+        "flexsim/codegen.py",
+        "flexsim/planners/points.py",
+        "flexsim/planners/problems.py",
+    ):
         assert f in rows, f
     # the NLP around the rows is not part of the compiled code
     assert "flexsim/planners/nlp.py" not in rows
     plans = _rel(tree, source_closure(*PLANS, root=tree))
     assert rows <= plans
-    for f in ("flexsim/planners/nlp.py", "flexsim/planners/solve.py", "flexsim/planners/stages.py",
-              "flexsim/planners/transcription.py", "flexsim/trajectory.py"):  # fmt: skip
+    for f in (
+        "flexsim/planners/nlp.py",
+        "flexsim/planners/solve.py",
+        "flexsim/planners/stages.py",
+        "flexsim/planners/transcription.py",
+        "flexsim/trajectory.py",
+    ):
         assert f in plans, f
     assert not any(f.startswith("flexsim/experiments/") for f in plans)
 

@@ -34,8 +34,13 @@ def _run(
     tmp: Path, name: str, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess[str]:
     full = {**os.environ, "FLEXSIM_CACHE": str(tmp), **(env or {})}
-    return subprocess.run([sys.executable, "-c", SCRIPT.format(name=name)], capture_output=True,
-                          text=True, timeout=120, env=full)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", SCRIPT.format(name=name)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=full,
+    )
 
 
 def _lib(tmp: Path, name: str) -> Path:
@@ -100,8 +105,9 @@ def test_the_private_fallback_folder_is_removed_at_exit(tmp_path: Path) -> None:
     os.chmod(unsafe, 0o777)
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    res = _run(unsafe, f"f{uuid.uuid4().hex[:8]}", env={"FLEXSIM_CACHE": str(unsafe),
-                                                        "TMPDIR": str(tmp)})  # fmt: skip
+    res = _run(
+        unsafe, f"f{uuid.uuid4().hex[:8]}", env={"FLEXSIM_CACHE": str(unsafe), "TMPDIR": str(tmp)}
+    )
     assert res.returncode == 0, res.stderr
     assert "private folder" in res.stderr and "removed when it ends" in res.stderr
     assert not any(p.name.startswith("flexsim-") for p in tmp.iterdir()), list(tmp.iterdir())
@@ -122,8 +128,13 @@ def test_cache_info_and_clear_act_on_an_unsafe_cache_itself(tmp_path: Path) -> N
     env = {**os.environ, "FLEXSIM_CACHE": str(root)}
 
     def cli(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([sys.executable, "-m", "flexsim", "cache", *args],
-                              capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "flexsim", "cache", *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
 
     res = cli("info", "--json")
     assert res.returncode == 0, res.stderr
@@ -188,14 +199,20 @@ def test_stale_temporary_files_of_killed_runs_are_removed(tmp_path: Path) -> Non
     from flexsim.rerun_log import recording
 
     dead = 2**22 + 12345  # no such process
-    left = [tmp_path / f".summary.json.flexsim-{dead}-abc123.tmp",
-            tmp_path / "runs" / f".r.rrd.flexsim-{dead}-.part"]  # fmt: skip
+    left = [
+        tmp_path / f".summary.json.flexsim-{dead}-abc123.tmp",
+        tmp_path / "runs" / f".r.rrd.flexsim-{dead}-.part",
+    ]
     build = tmp_path / f".lib.so.flexsim-{dead}-xyz_1.build"
     build.mkdir()
     (build / "a.c").write_text("int x;")
     mine = tmp_path / f"{temp_prefix('fig.png')}q.tmp"
-    users = [tmp_path / "notes" / "thesis.2024.part", tmp_path / f".summary.json.{dead}.abc.tmp",
-             tmp_path / f"data.{dead}.part", tmp_path / f".build.{dead}.x"]  # fmt: skip
+    users = [
+        tmp_path / "notes" / "thesis.2024.part",
+        tmp_path / f".summary.json.{dead}.abc.tmp",
+        tmp_path / f"data.{dead}.part",
+        tmp_path / f".build.{dead}.x",
+    ]
     for f in [*left, mine, *users]:
         f.parent.mkdir(exist_ok=True)
         f.write_text("partial")

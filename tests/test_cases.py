@@ -40,11 +40,18 @@ def fake_planner(model: ReducedModel, monkeypatch: pytest.MonkeyPatch) -> list[s
     calls: list[str] = []
     traj = polynomial_trajectory(model, FlexPath.from_params(model.params), 1.0)
 
-    def plan(model: ReducedModel, case: Any, options: Any, progress: Any = None,
-             warm_start: Any = None) -> Any:  # fmt: skip
+    def plan(
+        model: ReducedModel, case: Any, options: Any, progress: Any = None, warm_start: Any = None
+    ) -> Any:
         calls.append(str(case))
-        return SimpleNamespace(trajectory=traj, t_e=1.0, iterations=0, build_s=0.0, solve_s=0.0,
-                               summary=lambda: {"t_e": 1.0, "iterations": 0})  # fmt: skip
+        return SimpleNamespace(
+            trajectory=traj,
+            t_e=1.0,
+            iterations=0,
+            build_s=0.0,
+            solve_s=0.0,
+            summary=lambda: {"t_e": 1.0, "iterations": 0},
+        )
 
     monkeypatch.setattr(cases, "plan_case", plan)
     return calls

@@ -15,8 +15,13 @@ from flexsim.trajectory import Trajectory
 
 
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "flexsim.cli", *args], capture_output=True,
-                          text=True, timeout=300, env=env)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "flexsim.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
 
 
 def test_plan_poly(tmp_path: Path) -> None:
@@ -109,8 +114,17 @@ def test_plan_pctom_json(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
     # everything the plain output prints, on one line
-    assert {"t_e", "status", "iterations", "build_s", "solve_s", "violations_pct", "limits",
-            "shaper", "out"} <= set(data)  # fmt: skip
+    assert {
+        "t_e",
+        "status",
+        "iterations",
+        "build_s",
+        "solve_s",
+        "violations_pct",
+        "limits",
+        "shaper",
+        "out",
+    } <= set(data)
     assert data["status"] == "solved" and 0.6 < data["t_e"] < 1.0
     assert data["out"] == str(out) and data["shaper"] is None
     traj = Trajectory.load(out)
@@ -134,8 +148,21 @@ def test_simulate(tmp_path: Path) -> None:
     traj = tmp_path / "poly.npz"
     assert _cli("plan", "poly", "--out", str(traj)).returncode == 0
     out = tmp_path / "run.npz"
-    res = _cli("simulate", str(traj), "--controller", "ac", "--plant", "reduced", "--out",
-               str(out), "--hold", "0.2", "--rrd", str(tmp_path / "run.rrd"), "--json")  # fmt: skip
+    res = _cli(
+        "simulate",
+        str(traj),
+        "--controller",
+        "ac",
+        "--plant",
+        "reduced",
+        "--out",
+        str(out),
+        "--hold",
+        "0.2",
+        "--rrd",
+        str(tmp_path / "run.rrd"),
+        "--json",
+    )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     # the reduced plant's elbow sensor lacks the beam model's elbow offset that AC's torque
@@ -175,12 +202,32 @@ def test_simulate_adaptive_writes_the_adaptation_record(tmp_path: Path) -> None:
     res = _cli("plan", "pctom", "--grid", "50", "--out", str(traj))
     assert res.returncode == 0, res.stderr
     out = tmp_path / "run.npz"
-    res = _cli("simulate", str(traj), "--controller", "ac", "--payload", "2", "--hold", "0.2",
-               "--adaptive", "--out", str(out), "--json")  # fmt: skip
+    res = _cli(
+        "simulate",
+        str(traj),
+        "--controller",
+        "ac",
+        "--payload",
+        "2",
+        "--hold",
+        "0.2",
+        "--adaptive",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert res.returncode == 0, res.stderr
     a = json.loads(res.stdout)["adaptation"]
-    for key in ("payload_identified_kg", "payload_sigma_kg", "identify_s", "replan_s",
-                "total_s", "fell_back", "t_e_nominal", "t_e_adapted"):  # fmt: skip
+    for key in (
+        "payload_identified_kg",
+        "payload_sigma_kg",
+        "identify_s",
+        "replan_s",
+        "total_s",
+        "fell_back",
+        "t_e_nominal",
+        "t_e_adapted",
+    ):
         assert key in a, key
     assert abs(a["payload_identified_kg"] - 2.0) < 0.15 and not a["fell_back"]
     assert a["t_e_adapted"] > a["t_e_nominal"]

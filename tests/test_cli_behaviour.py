@@ -28,10 +28,17 @@ from flexsim.cli.parser import (
 from flexsim.params import models_dir
 
 
-def _cli(*args: str, env: dict[str, str] | None = None,
-         cwd: Path | None = None) -> subprocess.CompletedProcess[str]:  # fmt: skip
-    return subprocess.run([sys.executable, "-m", "flexsim", *args], capture_output=True,
-                          text=True, timeout=300, env=env, cwd=cwd)  # fmt: skip
+def _cli(
+    *args: str, env: dict[str, str] | None = None, cwd: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "flexsim", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=cwd,
+    )
 
 
 def test_parser_choices_are_the_librarys() -> None:
@@ -46,10 +53,12 @@ def test_parser_choices_are_the_librarys() -> None:
 def test_help_imports_nothing_heavy() -> None:
     """--help builds the parser only: no numpy, casadi, mujoco or rerun (their imports are
     what made it slow); the time itself is in benchmarks/, not here."""
-    code = ("import sys\nfrom flexsim.cli import main\ntry:\n    main(['--help'])\n"
-            "except SystemExit:\n    pass\n"
-            "print(sorted(m for m in ('numpy', 'casadi', 'mujoco', 'rerun', 'matplotlib') "
-            "if m in sys.modules))")  # fmt: skip
+    code = (
+        "import sys\nfrom flexsim.cli import main\ntry:\n    main(['--help'])\n"
+        "except SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('numpy', 'casadi', 'mujoco', 'rerun', 'matplotlib') "
+        "if m in sys.modules))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().splitlines()[-1] == "[]"
@@ -114,8 +123,18 @@ def test_exit_codes_and_no_output_on_failure(tmp_path: Path) -> None:
     poly = tmp_path / "poly.npz"
     assert _cli("plan", "poly", "--out", str(poly)).returncode == 0
     run = tmp_path / "run.npz"
-    res = _cli("simulate", str(poly), "--controller", "pd", "--integrator", "rk4", "--hold",
-               "0.1", "--out", str(run))  # fmt: skip
+    res = _cli(
+        "simulate",
+        str(poly),
+        "--controller",
+        "pd",
+        "--integrator",
+        "rk4",
+        "--hold",
+        "0.1",
+        "--out",
+        str(run),
+    )
     assert res.returncode == 4 and "unstable" in res.stderr and not run.exists()
     assert "Traceback" not in res.stderr
 
@@ -123,8 +142,20 @@ def test_exit_codes_and_no_output_on_failure(tmp_path: Path) -> None:
 def test_plan_json_is_a_superset_with_units_and_the_line(tmp_path: Path) -> None:
     out = tmp_path / "p.npz"
     start, end = "1.3,-0.3,-0.4", "1.2,0.8,0.4"
-    args = ("plan", "ptptom", "--grid", "20", "--start", start, "--end", end, "--payload", "2",
-            "--out", str(out))  # fmt: skip
+    args = (
+        "plan",
+        "ptptom",
+        "--grid",
+        "20",
+        "--start",
+        start,
+        "--end",
+        end,
+        "--payload",
+        "2",
+        "--out",
+        str(out),
+    )
     text, js = _cli(*args), _cli(*args, "--json")
     assert text.returncode == js.returncode == 0, js.stderr
     data = json.loads(js.stdout)
@@ -157,8 +188,16 @@ def test_spawn_and_connect_fail_at_once(tmp_path: Path) -> None:
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    res = _cli("simulate", str(poly), "--controller", "ac", "--out", str(out), "--connect",
-               f"rerun+http://127.0.0.1:{port}/proxy")  # fmt: skip
+    res = _cli(
+        "simulate",
+        str(poly),
+        "--controller",
+        "ac",
+        "--out",
+        str(out),
+        "--connect",
+        f"rerun+http://127.0.0.1:{port}/proxy",
+    )
     assert res.returncode == 2 and "no rerun viewer at" in res.stderr and not out.exists()
 
 
@@ -168,9 +207,12 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
         port = s.getsockname()[1]
     # its own process group: `python -m rerun` starts the viewer binary as a child, which a
     # terminate() of the wrapper alone would leave running
-    server = subprocess.Popen([sys.executable, "-m", "rerun", "--serve-grpc", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)  # fmt: skip
+    server = subprocess.Popen(
+        [sys.executable, "-m", "rerun", "--serve-grpc", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
@@ -181,9 +223,21 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
                 time.sleep(0.2)
         poly = tmp_path / "poly.npz"
         assert _cli("plan", "poly", "--out", str(poly)).returncode == 0
-        res = _cli("simulate", str(poly), "--controller", "ac", "--plant", "reduced", "--hold",
-                   "0.1", "--out", str(tmp_path / "r.npz"), "--connect",
-                   f"rerun+http://127.0.0.1:{port}/proxy", "--json")  # fmt: skip
+        res = _cli(
+            "simulate",
+            str(poly),
+            "--controller",
+            "ac",
+            "--plant",
+            "reduced",
+            "--hold",
+            "0.1",
+            "--out",
+            str(tmp_path / "r.npz"),
+            "--connect",
+            f"rerun+http://127.0.0.1:{port}/proxy",
+            "--json",
+        )
         assert res.returncode == 0, res.stderr
         assert json.loads(res.stdout)["rrd"] is None  # streamed, no file asked for
     finally:
@@ -237,8 +291,11 @@ def test_parameter_file_without_its_identified_stiffness(tmp_path: Path) -> None
 
 def test_parser_builds_every_command() -> None:
     p = build_parser()
-    for argv in (["cache", "info"], ["plan", "pctom", "--out", "x.npz", "--start", "1,0,0"],
-                 ["simulate", "t.npz", "--controller", "ac", "--out", "r.npz", "-v"]):  # fmt: skip
+    for argv in (
+        ["cache", "info"],
+        ["plan", "pctom", "--out", "x.npz", "--start", "1,0,0"],
+        ["simulate", "t.npz", "--controller", "ac", "--out", "r.npz", "-v"],
+    ):
         args = p.parse_args(argv)
         assert args.handler
     assert (
@@ -254,8 +311,11 @@ def test_sigterm_leaves_no_file(tmp_path: Path) -> None:
     import signal
 
     out = tmp_path / "p.npz"
-    proc = subprocess.Popen([sys.executable, "-m", "flexsim", "plan", "pctom", "--grid", "1200",
-                             "--out", str(out)], stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flexsim", "plan", "pctom", "--grid", "1200", "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(3.0)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
@@ -282,8 +342,9 @@ def test_a_signal_after_the_command_finished_changes_nothing() -> None:
         "cli.main = finished\n"
         "cli.entry()\n"
     )
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         timeout=120)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 0, res.stderr
     assert "Traceback" not in res.stderr and "interrupted" not in res.stderr
 
@@ -305,8 +366,25 @@ def test_a_recording_that_cannot_be_written_leaves_nothing(
 
     monkeypatch.setattr(rr.RecordingStream, "flush", stopped)
     out, rrd = tmp_path / "run.npz", tmp_path / "run.rrd"
-    code = main(["simulate", str(poly), "--controller", "pd", "--plant", "reduced", "--settle",
-                 "0.05", "--hold", "0.05", "--out", str(out), "--rrd", str(rrd), "-q"])  # fmt: skip
+    code = main(
+        [
+            "simulate",
+            str(poly),
+            "--controller",
+            "pd",
+            "--plant",
+            "reduced",
+            "--settle",
+            "0.05",
+            "--hold",
+            "0.05",
+            "--out",
+            str(out),
+            "--rrd",
+            str(rrd),
+            "-q",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2, err
     assert f"cannot write the recording {rrd}" in err and "Traceback" not in err
@@ -317,13 +395,20 @@ def test_rerun_log_lines_are_off_unless_asked_for() -> None:
     """rerun's Rust logger (set up when rerun is imported) prints raw lines beside the
     command's own message when its file writer fails (a full disk): a command turns it off
     before anything imports rerun, unless -v asks for everything or the user set RUST_LOG."""
-    code = ("import os, sys; from flexsim.cli import main; main(sys.argv[1:]); "
-            "print(os.environ.get('RUST_LOG'))")  # fmt: skip
+    code = (
+        "import os, sys; from flexsim.cli import main; main(sys.argv[1:]); "
+        "print(os.environ.get('RUST_LOG'))"
+    )
     env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
 
     def run(*args: str, **extra: str) -> str:
-        res = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
-                             text=True, timeout=120, env={**env, **extra})  # fmt: skip
+        res = subprocess.run(
+            [sys.executable, "-c", code, *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**env, **extra},
+        )
         assert res.returncode == 0, res.stderr
         return res.stdout.split()[-1]
 
@@ -344,8 +429,23 @@ def test_a_recording_that_hits_the_file_size_limit_ends_in_one_line(tmp_path: Pa
 
     poly, out, rrd = tmp_path / "poly.npz", tmp_path / "run.npz", tmp_path / "run.rrd"
     assert _cli("plan", "poly", "--duration", "0.3", "--out", str(poly), "-q").returncode == 0
-    args = ("simulate", str(poly), "--controller", "pd", "--plant", "reduced", "--settle", "0.05",
-            "--hold", "0.05", "--out", str(out), "--rrd", str(rrd), "-q")  # fmt: skip
+    args = (
+        "simulate",
+        str(poly),
+        "--controller",
+        "pd",
+        "--plant",
+        "reduced",
+        "--settle",
+        "0.05",
+        "--hold",
+        "0.05",
+        "--out",
+        str(out),
+        "--rrd",
+        str(rrd),
+        "-q",
+    )
     first = _cli(*args)  # compiles what it needs, so the limited run writes only its outputs
     assert first.returncode == 0, first.stderr
     limit = (rrd.stat().st_size + out.stat().st_size) // 2  # the run log fits, the recording not
@@ -358,8 +458,14 @@ def test_a_recording_that_hits_the_file_size_limit_ends_in_one_line(tmp_path: Pa
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
     env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
-    res = subprocess.run([sys.executable, "-m", "flexsim", *args], capture_output=True, text=True,
-                         env=env, preexec_fn=limited, timeout=FLUSH_TIMEOUT + 120)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-m", "flexsim", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        preexec_fn=limited,
+        timeout=FLUSH_TIMEOUT + 120,
+    )
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(
@@ -436,8 +542,17 @@ def test_a_study_takes_a_wall_tolerance_for_its_mode_aware_cases(
         raise KeyboardInterrupt  # stop before any plan: the options were accepted
 
     monkeypatch.setattr(mm, "run_study", study)
-    base = ["mismatch", "--samples", "1", "--quick", "--wall-tolerance", "0.1", "--out",
-            str(tmp_path), "-q"]  # fmt: skip
+    base = [
+        "mismatch",
+        "--samples",
+        "1",
+        "--quick",
+        "--wall-tolerance",
+        "0.1",
+        "--out",
+        str(tmp_path),
+        "-q",
+    ]
     assert main([*base, "--cases", "pctom_mode_aware"]) == 130 and seen == [0.1]
     capsys.readouterr()
     assert main(base) == 2
@@ -466,8 +581,16 @@ def test_exit_codes_follow_the_error_hierarchy() -> None:
     from flexsim.statics import EquilibriumError
     from flexsim.trajectory import TrajectoryFileError
 
-    inputs = (InputError, ParameterError, TrajectoryFileError, RunLogFileError, UnreachableError,
-              StudyMismatchError, StudyTableError, WorkspaceMismatchError)  # fmt: skip
+    inputs = (
+        InputError,
+        ParameterError,
+        TrajectoryFileError,
+        RunLogFileError,
+        UnreachableError,
+        StudyMismatchError,
+        StudyTableError,
+        WorkspaceMismatchError,
+    )
     for cls in inputs:
         assert issubclass(cls, ValueError) and exit_code(cls("x")) == 2, cls
     assert exit_code(MissingExtraError("x")) == 2

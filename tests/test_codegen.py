@@ -41,7 +41,10 @@ def test_background_compile_writes_the_library_and_cleans_up(tmp_path: Path) -> 
     assert not (tmp_path / "background.lock").exists()
     # no temporary file; the library has its checksum; the refused job's source waits
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "other-O1.c", "tiny-O1.so", "tiny-O1.so.sha256"]  # fmt: skip
+        "other-O1.c",
+        "tiny-O1.so",
+        "tiny-O1.so.sha256",
+    ]
     assert verify(target) is None
     f = ca.external("tiny_g", str(target))
     np.testing.assert_allclose(np.asarray(f([0.1, 0.2])).ravel(), 3.0 * np.sin([0.1, 0.2]))

@@ -25,8 +25,13 @@ def test_links_resolve(doc: Path) -> None:
 
 def _help(cmd: list[str]) -> str:
     env = {**os.environ, "COLUMNS": "100"}
-    r = subprocess.run([sys.executable, "-m", "flexsim", *cmd, "--help"], capture_output=True,
-                       text=True, env=env, check=True)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "flexsim", *cmd, "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
     return r.stdout.rstrip()
 
 
@@ -59,8 +64,9 @@ def test_readme_python_example_runs(tmp_path: Path) -> None:
 
 def test_planners_python_example_runs(tmp_path: Path) -> None:
     """docs/planners.md's example: both ways of giving PTPTOM's ends plan the same motion."""
-    code = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "planners.md").read_text(),
-                     flags=re.S)  # fmt: skip
+    code = re.search(
+        r"```python\n(.*?)```", (ROOT / "docs" / "planners.md").read_text(), flags=re.S
+    )
     assert code is not None
     src = code.group(1).replace("PlannerOptions(N=200)", "PlannerOptions(N=30)")
     r = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, cwd=tmp_path)
@@ -82,6 +88,9 @@ def test_no_work_period_in_the_tree() -> None:
             or p.suffix not in {".py", ".md", ".toml"}
         ):
             continue
-        bad += [f"{p.relative_to(ROOT)}:{i}" for i, line in enumerate(p.read_text().split("\n"), 1)
-                if pattern.search(line)]  # fmt: skip
+        bad += [
+            f"{p.relative_to(ROOT)}:{i}"
+            for i, line in enumerate(p.read_text().split("\n"), 1)
+            if pattern.search(line)
+        ]
     assert not bad, bad

@@ -51,8 +51,9 @@ def test_at_a_member_the_plan_is_that_members(model: ReducedModel, family: PlanF
     may use on one bound what the plan has on another: here < 0.05 % of t_e)."""
     got = family.plan_for(model.with_payload(2.0))
     assert got.trajectory.meta["family"] == {"payloads": [2.0, 2.0], "weight": 0.0}
-    np.testing.assert_allclose(got.trajectory.chain.spline.u / got.stretch**-4,
-                               family.plans[2].chain.spline.u, rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        got.trajectory.chain.spline.u / got.stretch**-4, family.plans[2].chain.spline.u, rtol=1e-12
+    )
     assert got.stretch == pytest.approx(1.0, abs=5e-4)
 
 
@@ -104,8 +105,9 @@ def test_what_a_family_cannot_plan_is_refused(model: ReducedModel) -> None:
     plan = _plan(model, "ptptom_elastic")
     with pytest.raises(ValueError, match="step must be"):
         motion_family(model, plan, step=0.0)
-    other = Trajectory(**plan.arrays(), meta={**plan.meta, "shaper": {"kind": "zvd"}},
-                       chain=plan.chain)  # fmt: skip
+    other = Trajectory(
+        **plan.arrays(), meta={**plan.meta, "shaper": {"kind": "zvd"}}, chain=plan.chain
+    )
     with pytest.raises(ValueError, match="shaped"):
         check_family_motion(model, other)
     bare = Trajectory(**plan.arrays(), meta=plan.meta)
@@ -126,16 +128,23 @@ def test_the_adaptive_run_plans_from_the_family(model: ReducedModel, family: Pla
     opts = SimOptions(settle=0.6, hold=0.0)
     plant = ReducedPlant(model.with_payload(1.7))
     no_margin = AdaptOptions(elastic_margin_per_kg=0.0)
-    run = simulate(plant, law, plan, opts,
-                   adapter=PayloadAdapter(law, plan, no_margin, family=family))  # fmt: skip
+    run = simulate(
+        plant, law, plan, opts, adapter=PayloadAdapter(law, plan, no_margin, family=family)
+    )
     rec = run.meta["adaptation"]
     assert not rec["fell_back"] and "plan family" in rec["replan"], rec
     assert rec["family_payloads_kg"] == [1.0, 2.0]
     known = _plan(model, "pctom_elastic", 1.7)
     assert rec["t_e_adapted"] == pytest.approx(known.duration, rel=0.03)
-    retimed = simulate(plant, law, plan, opts,
-                       adapter=PayloadAdapter(law, plan, AdaptOptions(
-                           elastic_margin_per_kg=0.0, family_step=None)))  # fmt: skip
+    retimed = simulate(
+        plant,
+        law,
+        plan,
+        opts,
+        adapter=PayloadAdapter(
+            law, plan, AdaptOptions(elastic_margin_per_kg=0.0, family_step=None)
+        ),
+    )
     rt = retimed.meta["adaptation"]
     assert rt["replan"].startswith("re-timed") and "family_step None" in rt["no_family"]
     assert rt["t_e_adapted"] > 1.05 * rec["t_e_adapted"]

@@ -19,8 +19,7 @@ def _layout(model, N=12):
     from flexsim.planners.points import point_type_for
 
     params = model.params
-    problem = ptptom_problem(*model.kinematics.ik(np.stack([params.path.start,
-                                                                   params.path.end])))  # fmt: skip
+    problem = ptptom_problem(*model.kinematics.ik(np.stack([params.path.start, params.path.end])))
     options = PlannerOptions(N=N)
     limits = plan_limits(model, options)
     full = point_type_for(problem, model).with_limits(limits)
@@ -50,16 +49,15 @@ def test_stage_layout_reads_the_same_points_and_dynamics(model):
     for k in range(N):
         s = starts[k]
         # IPOPT's rows of interval k: A S_k + B V_k - S_(k+1); FATROP's: S_(k+1) - (...)
-        np.testing.assert_allclose(r_z[s : s + 4 * d], -r_w[k * 4 * d : (k + 1) * 4 * d],
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            r_z[s : s + 4 * d], -r_w[k * 4 * d : (k + 1) * 4 * d], atol=1e-12
+        )
         np.testing.assert_allclose(r_z[s + 4 * d : s + ix.nx], 0.0, atol=1e-12)
     # rest conditions: the same residuals
     n_dyn = 4 * d * N
     first0 = starts[0] + ix.nx
-    np.testing.assert_allclose(r_z[first0 : first0 + 4 * d], r_w[n_dyn : n_dyn + 4 * d],
-                               atol=1e-12)  # fmt: skip
-    np.testing.assert_allclose(r_z[starts[N] : starts[N] + 4 * d], r_w[n_dyn + 4 * d :],
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(r_z[first0 : first0 + 4 * d], r_w[n_dyn : n_dyn + 4 * d], atol=1e-12)
+    np.testing.assert_allclose(r_z[starts[N] : starts[N] + 4 * d], r_w[n_dyn + 4 * d :], atol=1e-12)
     # every kept bound row once, with its bounds
     kept = lay.row_of[lay.row_of >= 0]
     assert np.unique(kept).size == kept.size == rows.bounded.size - grid.n_lin
@@ -71,8 +69,9 @@ def test_every_row_of_a_stage_depends_on_that_stage_only(model):
     ix = lay.index
     width = ix.nx + ix.nu
     nzs = lay.D.tocoo()
-    starts = np.concatenate([[0], np.cumsum([ix.nx * (k < grid.N) + ng
-                                             for k, ng in enumerate(lay.ng)])])  # fmt: skip
+    starts = np.concatenate(
+        [[0], np.cumsum([ix.nx * (k < grid.N) + ng for k, ng in enumerate(lay.ng)])]
+    )
     stage_of_row = np.searchsorted(starts, np.arange(lay.lb.size), side="right") - 1
     stage_of_col = nzs.col // width
     dyn = (nzs.row - starts[stage_of_row[nzs.row]]) < ix.nx
@@ -104,8 +103,9 @@ def test_fatrop_and_ipopt_reach_the_same_plan(model, kind, elastic):
 
 def test_a_failed_fatrop_solve_is_solved_with_ipopt_and_says_so(model):
     ref = plan_case(model, Case("pctom", True), PlannerOptions(N=40))
-    res = plan_case(model, Case("pctom", True),
-                    PlannerOptions(N=40, solver="fatrop", fatrop={"max_iter": 2}))  # fmt: skip
+    res = plan_case(
+        model, Case("pctom", True), PlannerOptions(N=40, solver="fatrop", fatrop={"max_iter": 2})
+    )
     assert res.trajectory.meta["solver"] == "ipopt"
     assert "FATROP did not converge" in res.trajectory.meta["solver_fallback"]
     assert res.t_e == pytest.approx(ref.t_e, rel=1e-9)
@@ -113,8 +113,9 @@ def test_a_failed_fatrop_solve_is_solved_with_ipopt_and_says_so(model):
 
 def test_a_shaped_plan_is_solved_with_ipopt_and_says_why(model):
     shaper = make_shaper("zv", [6.0], 0.0)
-    res = plan_case(model, Case("ptptom", True),
-                    PlannerOptions(N=60, solver="fatrop", shaper=shaper))  # fmt: skip
+    res = plan_case(
+        model, Case("ptptom", True), PlannerOptions(N=60, solver="fatrop", shaper=shaper)
+    )
     assert res.trajectory.meta["solver"] == "ipopt"
     assert "stage-wise" in res.trajectory.meta["solver_fallback"]
     # the whole plan is IPOPT's, its unshaped duration estimate too

@@ -15,11 +15,13 @@ def kin(params: RobotParams) -> Kinematics:
 
 
 def _random_poses(rng: np.random.Generator, n: int, elbow_up: bool) -> np.ndarray:
-    q = np.column_stack([
-        rng.uniform(-np.pi + 0.1, np.pi - 0.1, n),
-        rng.uniform(-1.2, 1.2, n),
-        rng.uniform(-2.8, -0.1, n) if elbow_up else rng.uniform(0.1, 2.8, n),
-    ])  # fmt: skip
+    q = np.column_stack(
+        [
+            rng.uniform(-np.pi + 0.1, np.pi - 0.1, n),
+            rng.uniform(-1.2, 1.2, n),
+            rng.uniform(-2.8, -0.1, n) if elbow_up else rng.uniform(0.1, 2.8, n),
+        ]
+    )
     # the IK is the front branch: the TCP lies in front of axis 1 (radial reach > 0)
     radial = np.cos(q[:, 1]) + np.cos(q[:, 1] + q[:, 2])
     return q[radial > 0.05]
@@ -73,9 +75,12 @@ def test_jacobians_match_finite_differences(kin: Kinematics) -> None:
 
 @pytest.mark.parametrize(
     ("point", "why"),
-    [([2.5, 0.0, 0.0], "out of reach"), ([0.0, 0.0, 1.5], "vertical axis"),
-     ([2.0, 0.0, 0.0], "out of reach")],
-)  # fmt: skip
+    [
+        ([2.5, 0.0, 0.0], "out of reach"),
+        ([0.0, 0.0, 1.5], "vertical axis"),
+        ([2.0, 0.0, 0.0], "out of reach"),
+    ],
+)
 def test_unreachable_point_raises(kin: Kinematics, point: list[float], why: str) -> None:
     with pytest.raises(UnreachableError, match=why) as err:
         kin.ik(point)

@@ -30,8 +30,11 @@ def pool_table(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_table_has_one_row_per_sample_and_case(pool_table: Path) -> None:
     rows = read_rows(pool_table)
     assert [(r["sample"], r["case"]) for r in rows] == [
-        ("0", "pctom_elastic"), ("0", "pctom_none"), ("1", "pctom_elastic"), ("1", "pctom_none")
-    ]  # fmt: skip
+        ("0", "pctom_elastic"),
+        ("0", "pctom_none"),
+        ("1", "pctom_elastic"),
+        ("1", "pctom_none"),
+    ]
     assert all(r["error"] == "" for r in rows)
     for r in rows:
         assert 0.0 <= float(r["payload"]) <= 5.0 and float(r["residual_vibration"]) > 0.0
@@ -44,8 +47,9 @@ def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Pat
 
     inline = run_study(CONFIG, tmp_path / "inline", workers=1)
     assert inline.read_bytes() == pool_table.read_bytes()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:  # fmt: skip
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         on_dask = run_study(CONFIG, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert on_dask.read_bytes() == pool_table.read_bytes()
 
@@ -101,8 +105,9 @@ def test_report_files_and_robustness_numbers(pool_table: Path) -> None:
     assert "95th percentile" in md
     # eq. (34) per direction and the tube corner, both directions together (eq. 34')
     corner = s["analysis"]["robustness"]["pctom"]["max_sigma_b_combined_ratio"]
-    with_c = sorted(float(r["max_sigma_b_combined_ratio"]) for r in rows
-                    if r["case"] == "pctom_elastic")  # fmt: skip
+    with_c = sorted(
+        float(r["max_sigma_b_combined_ratio"]) for r in rows if r["case"] == "pctom_elastic"
+    )
     assert corner["p95_with"] == pytest.approx(with_c[0] + 0.95 * (with_c[1] - with_c[0]))
     assert with_c[0] > 1.0  # the paper's bounds do not keep the corner within sigma_max
     assert "corner stress / sigma_max (eq. 34')" in md
@@ -120,8 +125,9 @@ def test_report_files_and_robustness_numbers(pool_table: Path) -> None:
 def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="settle"):
         StudyConfig(samples=2, adaptive=True, settle=0.1)
-    config = StudyConfig(samples=2, seed=3, cases=("pctom_elastic",), grid=50, adaptive=True,
-                         settle=0.6)  # fmt: skip
+    config = StudyConfig(
+        samples=2, seed=3, cases=("pctom_elastic",), grid=50, adaptive=True, settle=0.6
+    )
     folder = tmp_path / "adaptive"
     rows = read_rows(run_study(config, folder, workers=1))
     for r in rows:
@@ -129,8 +135,9 @@ def test_adaptive_study_identifies_and_compares(pool_table: Path, tmp_path: Path
         assert r["fell_back"] in ("0", "1") and float(r["stretch"]) > 0
     if not (pool_table.parent / "summary.json").exists():
         report(CONFIG, pool_table.parent, study_trajectories(CONFIG), replay_worst=False)
-    summary = report(config, folder, study_trajectories(config), replay_worst=False,
-                     compare=[pool_table.parent])  # fmt: skip
+    summary = report(
+        config, folder, study_trajectories(config), replay_worst=False, compare=[pool_table.parent]
+    )
     side = summary["comparison"]
     assert set(side) == {"payload unknown, adaptive", "payload unknown"}
     assert "side by side" in (folder / "summary.md").read_text()

@@ -142,12 +142,18 @@ def test_unstable_timestep_raises_naming_time_and_joint(params: RobotParams) -> 
         ({"segments": 0}, ValueError, "segments must be an integer >= 1, got 0"),
         ({"timestep": -1e-4}, ValueError, "timestep must be > 0"),
         ({"integrator": "rk5"}, ValueError, "integrator must be one of"),
-        ({"overrides": {"drives.gear_stiffness": [5e4, -1.0, 2e4]}}, ParameterError,
-         r"drives\.gear_stiffness.*must be > 0"),
-        ({"overrides": {"tube.wal_thickness": 0.002}}, ParameterError,
-         r"unknown parameter override 'tube\.wal_thickness'"),
+        (
+            {"overrides": {"drives.gear_stiffness": [5e4, -1.0, 2e4]}},
+            ParameterError,
+            r"drives\.gear_stiffness.*must be > 0",
+        ),
+        (
+            {"overrides": {"tube.wal_thickness": 0.002}},
+            ParameterError,
+            r"unknown parameter override 'tube\.wal_thickness'",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_options(params: RobotParams, options: dict, error: type, match: str) -> None:
     with pytest.raises(error, match=match):
         build_robot(params, MjcfOptions(**options))
@@ -159,8 +165,12 @@ def test_generated_xml_is_in_sync(params: RobotParams) -> None:
     m = mujoco.MjModel.from_xml_path(str(path))
     built = build_robot(params).model
     assert (m.nq, m.nv, m.nu, m.nsensor, m.nbody) == (
-        built.nq, built.nv, built.nu, built.nsensor, built.nbody,
-    )  # fmt: skip
+        built.nq,
+        built.nv,
+        built.nu,
+        built.nsensor,
+        built.nbody,
+    )
     np.testing.assert_allclose(m.body_subtreemass[0], built.body_subtreemass[0], rtol=1e-5)
 
 

@@ -32,13 +32,18 @@ def test_clamped_beam_modes(params: RobotParams) -> None:
     mujoco.mj_forward(model, data)
     jac = np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jac, None, model.site("tip").id)
-    bending = np.array([model.jnt_dofadr[j] for j in range(model.njnt)
-                        if "bend" in model.joint(j).name])  # fmt: skip
-    modes = linear_modes(model, data, data.qpos.copy(), bending, jac, np.array([0.0, 0.0, 1.0]),
-                         n_modes=4)  # fmt: skip
+    bending = np.array(
+        [model.jnt_dofadr[j] for j in range(model.njnt) if "bend" in model.joint(j).name]
+    )
+    modes = linear_modes(
+        model, data, data.qpos.copy(), bending, jac, np.array([0.0, 0.0, 1.0]), n_modes=4
+    )
     x1 = cantilever_roots(0.0, 1)[0]
-    f1 = x1**2 / (2 * np.pi * L**2) * np.sqrt(t.youngs_modulus * t.second_moment
-                                              / (t.density * t.area))  # fmt: skip
+    f1 = (
+        x1**2
+        / (2 * np.pi * L**2)
+        * np.sqrt(t.youngs_modulus * t.second_moment / (t.density * t.area))
+    )
     # the square tube bends alike both ways: two first modes, one per direction
     for m in modes[:2]:
         assert m.frequency_hz == pytest.approx(f1, rel=2e-3)
@@ -68,9 +73,13 @@ def test_closed_loop_without_gains_is_the_free_robot(
     data = mujoco.MjData(robot.model)
     qpos = rest_pose(robot, model, q, data)
     free = np.arange(robot.model.nv)  # motors free too
-    free_modes = [m for m in linear_modes(robot.model, data, qpos, free, tcp_jacobian(robot, data),
-                                          plane_normal(q), n_modes=12)
-                  if 0.2 < m.frequency_hz <= 20.0]  # fmt: skip
+    free_modes = [
+        m
+        for m in linear_modes(
+            robot.model, data, qpos, free, tcp_jacobian(robot, data), plane_normal(q), n_modes=12
+        )
+        if 0.2 < m.frequency_hz <= 20.0
+    ]
     assert len(cl) == len(free_modes)
     for a, b in zip(cl, free_modes, strict=True):
         assert a.frequency_hz == pytest.approx(b.frequency_hz, rel=5e-3)

@@ -163,8 +163,9 @@ def test_reduced_file_overrides_stiffness(tmp_path: Path) -> None:
 
 def test_reduced_file_missing_key(tmp_path: Path) -> None:
     red = tmp_path / "reduced.toml"
-    red.write_text('[reduced]\nstiffness = { value = [1.0, 2.0, 3.0], unit = "N*m/rad", '
-                   'source = "test" }\n')  # fmt: skip
+    red.write_text(
+        '[reduced]\nstiffness = { value = [1.0, 2.0, 3.0], unit = "N*m/rad", source = "test" }\n'
+    )
     with pytest.raises(ParameterError, match=r"missing key 'reduced\.stiffness_coupling'"):
         load_params(DEFAULT_PARAMS_PATH, reduced_path=red)
 

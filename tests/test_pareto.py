@@ -7,10 +7,17 @@ from typing import Any
 from flexsim.experiments.pareto import answers, fastest, pareto_front
 
 
-def _p(family: str, t_e: float, rv: float, excess: float = 0.0, problem: str = "ptp",
-       label: str = "") -> dict[str, Any]:  # fmt: skip
-    return {"problem": problem, "family": family, "label": label or f"{family} {t_e}",
-            "t_e": t_e, "residual_vibration": rv, "bound_excess_pct": excess}  # fmt: skip
+def _p(
+    family: str, t_e: float, rv: float, excess: float = 0.0, problem: str = "ptp", label: str = ""
+) -> dict[str, Any]:
+    return {
+        "problem": problem,
+        "family": family,
+        "label": label or f"{family} {t_e}",
+        "t_e": t_e,
+        "residual_vibration": rv,
+        "bound_excess_pct": excess,
+    }
 
 
 POINTS = [
@@ -70,12 +77,17 @@ def test_a_label_with_bars_stays_in_its_table_cell() -> None:
 
 
 def test_the_pareto_front_keeps_the_points_nothing_beats_in_both() -> None:
-    pts = [{"t_e": t, "residual_vibration": r, "id": i}
-           for i, (t, r) in enumerate([(0.5, 3.0), (0.6, 1.0), (0.55, 4.0), (0.7, 1.0),
-                                       (0.8, 0.2), (0.65, 0.9)])]  # fmt: skip
+    pts = [
+        {"t_e": t, "residual_vibration": r, "id": i}
+        for i, (t, r) in enumerate(
+            [(0.5, 3.0), (0.6, 1.0), (0.55, 4.0), (0.7, 1.0), (0.8, 0.2), (0.65, 0.9)]
+        )
+    ]
     front = pareto_front(pts)
     assert [p["id"] for p in front] == [0, 1, 5, 4]
     for p in pts:  # every point off the front is beaten in both by one on it
         if p not in front:
-            assert any(q["t_e"] <= p["t_e"] and q["residual_vibration"] <= p["residual_vibration"]
-                       for q in front)  # fmt: skip
+            assert any(
+                q["t_e"] <= p["t_e"] and q["residual_vibration"] <= p["residual_vibration"]
+                for q in front
+            )

@@ -36,8 +36,9 @@ def _mid_and_knots(res: PlanResult) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("which", ["ptp", "pc"])
-def test_chain_is_exact_between_samples(which: str, request: pytest.FixtureRequest,
-                                        model: ReducedModel) -> None:  # fmt: skip
+def test_chain_is_exact_between_samples(
+    which: str, request: pytest.FixtureRequest, model: ReducedModel
+) -> None:
     res: PlanResult = request.getfixturevalue(which)
     traj = res.trajectory
     assert traj.chain is not None
@@ -50,8 +51,9 @@ def test_chain_is_exact_between_samples(which: str, request: pytest.FixtureReque
     assert np.max(np.abs(got - exact) / scale) < 1e-11
     # the samples themselves are used as stored (the ends are held at rest)
     inner = traj.t[1:-1]
-    np.testing.assert_array_equal(traj.flat_output_at(inner, kinematics=model.kinematics),
-                                  traj.z[:, 1:-1])  # fmt: skip
+    np.testing.assert_array_equal(
+        traj.flat_output_at(inner, kinematics=model.kinematics), traj.z[:, 1:-1]
+    )
 
 
 def test_both_sides_of_a_knot(ptp: PlanResult) -> None:
@@ -76,8 +78,9 @@ def test_interpolation_smooths_the_jumps_the_chain_keeps(ptp: PlanResult) -> Non
     assert rel > 1e-3  # the samples alone cannot give the jumps
 
 
-def test_save_load_keeps_the_chain(ptp: PlanResult, pc: PlanResult, model: ReducedModel,
-                                   tmp_path: FsPath) -> None:  # fmt: skip
+def test_save_load_keeps_the_chain(
+    ptp: PlanResult, pc: PlanResult, model: ReducedModel, tmp_path: FsPath
+) -> None:
     for res in (ptp, pc):
         f = res.trajectory.save(tmp_path / f"{res.kind}.npz")
         back = Trajectory.load(f)

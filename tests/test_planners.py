@@ -132,16 +132,18 @@ def test_elastic_bounds_cost_time_and_ptptom_is_faster(fast_plans: dict[str, Pla
     assert np.max(np.abs(tr.dQ_A)) > 1200.0
 
 
-def test_warm_start_converges_fast(model: ReducedModel, line: Path,
-                                   fast_plans: dict[str, PlanResult]) -> None:  # fmt: skip
+def test_warm_start_converges_fast(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
     ref = fast_plans["pctom_elastic"]
     res = plan_pctom(model, line, ref.options, warm_start=ref)
     assert res.t_e == pytest.approx(ref.t_e, rel=1e-4)  # singular arcs: a flat optimum
     assert res.iterations < ref.iterations
 
 
-def test_warm_start_on_a_changed_bound(model: ReducedModel, line: Path,
-                                       fast_plans: dict[str, PlanResult]) -> None:  # fmt: skip
+def test_warm_start_on_a_changed_bound(
+    model: ReducedModel, line: Path, fast_plans: dict[str, PlanResult]
+) -> None:
     """The use of a warm start: a 2.7 % tighter Q_A bound, from the earlier solution, reaches
     the changed problem's optimum. (Fewer iterations than cold at N = 200, 19-21 vs 25-26; at
     this test's N = 50 about the same, so only the optimum is asserted.)"""
@@ -345,9 +347,12 @@ def test_equal_end_points(model: ReducedModel, ends: tuple[np.ndarray, np.ndarra
 
 
 def test_not_converging_names_status_and_constraint(model: ReducedModel, line: Path) -> None:
-    with pytest.raises(PlanningError, match=r"Maximum_Iterations_Exceeded \(stopped at the "
-                                            r"iteration .+\) after 3 iterations; most violated "
-                                            r"constraint .+ by ") as e:  # fmt: skip
+    with pytest.raises(
+        PlanningError,
+        match=r"Maximum_Iterations_Exceeded \(stopped at the "
+        r"iteration .+\) after 3 iterations; most violated "
+        r"constraint .+ by ",
+    ) as e:
         plan_pctom(model, line, PlannerOptions(N=N_FAST, max_iter=3))
     assert e.value.status is SolveStatus.MAX_ITERATIONS
     assert SolveStatus.from_ipopt("Solve_Succeeded") is SolveStatus.SOLVED
@@ -366,8 +371,9 @@ def test_bad_options() -> None:
 # At the default N = 200 the four solves take 1-3 s each, so they run in the fast set
 @pytest.mark.parametrize("kind", ["pctom", "ptptom"])
 @pytest.mark.parametrize("elastic", [True, False])
-def test_default_grid(model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray],
-                      kind: str, elastic: bool) -> None:  # fmt: skip
+def test_default_grid(
+    model: ReducedModel, line: Path, ends: tuple[np.ndarray, np.ndarray], kind: str, elastic: bool
+) -> None:
     opts = PlannerOptions(elastic_limits=elastic)
     res = (
         plan_pctom(model, line, opts)

@@ -99,8 +99,13 @@ def test_flatness_is_exact(params: RobotParams, line: Path, friction: bool) -> N
     """Q_M from eq. (16), fed to the forward dynamics, reproduces z = q_A (eq. 15 consistent)."""
     p = params
     if friction:
-        p = with_overrides(params, {"drives.friction_viscous": [2.0, 3.0, 1.0],
-                                    "drives.friction_coulomb": [1.0, 2.0, 0.5]})  # fmt: skip
+        p = with_overrides(
+            params,
+            {
+                "drives.friction_viscous": [2.0, 3.0, 1.0],
+                "drives.friction_coulomb": [1.0, 2.0, 0.5],
+            },
+        )
     model = build_reduced_model(p)
     ref = _reference(line)
 
@@ -205,8 +210,9 @@ def test_repeated_rows_are_evaluated_once_with_the_same_result(
     evaluate it once and give exactly what a row-by-row evaluation gives."""
     ref = _reference(line)
     z = ref.flat_output(np.linspace(0.1, 0.4, 6))
-    zr = np.concatenate([np.repeat(z[:, :1], 4, axis=1), z, np.repeat(z[:, -1:], 5, axis=1)],
-                        axis=1)  # fmt: skip
+    zr = np.concatenate(
+        [np.repeat(z[:, :1], 4, axis=1), z, np.repeat(z[:, -1:], 5, axis=1)], axis=1
+    )
     rows: list[int] = []
     inner = model.flat_compiled
 
@@ -259,8 +265,9 @@ def test_a_cached_flat_map_loads_without_the_symbolic_model(
 def test_static_torque_is_the_flat_map_at_rest(model: ReducedModel, line: Path) -> None:
     q = model.kinematics.ik(line.points(np.linspace(0.0, 1.0, 7)))
     z = np.stack([q, *np.zeros((4, 7, 3))])
-    np.testing.assert_allclose(model.static_torque(q), model.flat_outputs(z)["Q_A"],
-                               rtol=1e-12, atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        model.static_torque(q), model.flat_outputs(z)["Q_A"], rtol=1e-12, atol=1e-9
+    )
     np.testing.assert_allclose(model.static_torque(q)[2], -model.gravity_torque(q[2]))
 
 

@@ -18,19 +18,34 @@ from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES
 from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import CASES
 
-CASE_KEYS = ("t_e", "rms_tcp_acc_error", "residual_vibration", "max_abs_Q_A", "max_abs_dQ_A",
-             "max_sigma_b_ratio", "max_sigma_b_ratio_est",
-             "max_sigma_b_combined_ratio")  # fmt: skip
+CASE_KEYS = (
+    "t_e",
+    "rms_tcp_acc_error",
+    "residual_vibration",
+    "max_abs_Q_A",
+    "max_abs_dQ_A",
+    "max_sigma_b_ratio",
+    "max_sigma_b_ratio_est",
+    "max_sigma_b_combined_ratio",
+)
 BOUNDS = {"Q_A": [185.0] * 3, "dQ_A": [1200.0] * 3}
 
 
-def _case(t_e: float, vib: float, q: float, dq: float, sig: float,
-          corner: float | None = None) -> dict[str, Any]:  # fmt: skip
-    return {"t_e": t_e, "rms_tcp_acc_error": vib, "residual_vibration": vib,
-            "max_abs_Q_A": [q, 0.0, 0.0], "max_abs_dQ_A": [0.0, dq, 0.0],
-            "max_abs_Q_A_des": [min(q, 185.0)] * 3, "max_abs_dQ_A_des": [min(dq, 1200.0)] * 3,
-            "max_sigma_b_ratio": sig, "max_sigma_b_ratio_est": sig,
-            "max_sigma_b_combined_ratio": sig if corner is None else corner}  # fmt: skip
+def _case(
+    t_e: float, vib: float, q: float, dq: float, sig: float, corner: float | None = None
+) -> dict[str, Any]:
+    return {
+        "t_e": t_e,
+        "rms_tcp_acc_error": vib,
+        "residual_vibration": vib,
+        "max_abs_Q_A": [q, 0.0, 0.0],
+        "max_abs_dQ_A": [0.0, dq, 0.0],
+        "max_abs_Q_A_des": [min(q, 185.0)] * 3,
+        "max_abs_dQ_A_des": [min(dq, 1200.0)] * 3,
+        "max_sigma_b_ratio": sig,
+        "max_sigma_b_ratio_est": sig,
+        "max_sigma_b_combined_ratio": sig if corner is None else corner,
+    }
 
 
 def test_claims_on_the_paper_like_numbers() -> None:
@@ -128,7 +143,9 @@ def test_quick_reproduce_writes_everything(quick: tuple[Context, dict[str, Any]]
     assert c["ptptom_elastic"]["t_e"] < c["pctom_elastic"]["t_e"]
     assert len(on_disk["claims"]) == 8
     assert [m["claim"].split(":")[0] for m in on_disk["mode_aware"]] == [
-        "PCTOM mode-aware", "PTPTOM mode-aware"]  # fmt: skip
+        "PCTOM mode-aware",
+        "PTPTOM mode-aware",
+    ]
     # the mode-aware plans: the paper's bounds plus d2Q_A and a shaper, all on their samples
     for case in MODE_AWARE_CASES:
         plan = on_disk["cases"][case]["planner"]
@@ -149,8 +166,10 @@ def test_quick_reproduce_writes_everything(quick: tuple[Context, dict[str, Any]]
 def test_figures_from_the_runs(quick: tuple[Context, dict[str, Any]]) -> None:
     """fig16 and fig17 summaries are the PCTOM runs' own numbers (not recomputed elsewhere)."""
     ctx, summary = quick
-    for mod, case in (("fig16_bending_stress_none", "pctom_none"),
-                      ("fig17_bending_stress_elastic", "pctom_elastic")):  # fmt: skip
+    for mod, case in (
+        ("fig16_bending_stress_none", "pctom_none"),
+        ("fig17_bending_stress_elastic", "pctom_elastic"),
+    ):
         s = json.loads((ctx.out / mod / "summary.json").read_text())
         assert s["case"] == case
         assert s["max_sigma_b_ratio"] == summary["cases"][case]["max_sigma_b_ratio"]
@@ -297,26 +316,40 @@ def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) 
     those cases links to it."""
     ctx, _ = quick
     shared = {
-        "pctom": ("fig10_pctom_acc_elastic", "fig11_pctom_acc_none", "fig14_pctom_torque_elastic",
-                  "fig17_bending_stress_elastic", "fig16_bending_stress_none"),
+        "pctom": (
+            "fig10_pctom_acc_elastic",
+            "fig11_pctom_acc_none",
+            "fig14_pctom_torque_elastic",
+            "fig17_bending_stress_elastic",
+            "fig16_bending_stress_none",
+        ),
         "ptptom_mode_aware": ("fig08ma_ptptom_acc_mode_aware", "fig12ma_ptptom_torque_mode_aware"),
-    }  # fmt: skip
+    }
     for stem, mods in shared.items():
-        links = {json.loads((ctx.out / m / "summary.json").read_text())["files"]["rrd"]
-                 for m in mods}  # fmt: skip
+        links = {
+            json.loads((ctx.out / m / "summary.json").read_text())["files"]["rrd"] for m in mods
+        }
         assert links == {f"../runs/{stem}.rrd"}
         for m in mods:
             assert not list((ctx.out / m).glob("*.rrd"))
     listing = subprocess.run(
         [sys.executable, "-m", "rerun", "rrd", "print", str(ctx.out / "runs" / "pctom.rrd")],
-        capture_output=True, text=True, timeout=300, check=True,
-    ).stdout  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    ).stdout
     for series in ("pctom_elastic_true", "pctom_none_true", "pctom_elastic_des", "pctom_none_des"):
         assert f"/plots/Q_A/axis1/{series} " in listing, series
     # rerun's own check of every recording of the run
     for rrd in sorted((ctx.out / "runs").glob("*.rrd")):
-        subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)],
-                       capture_output=True, text=True, timeout=300, check=True)  # fmt: skip
+        subprocess.run(
+            [sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+        )
 
 
 def test_every_figure_has_a_title_labels_and_legend_and_no_text_off_its_canvas(

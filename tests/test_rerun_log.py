@@ -23,8 +23,9 @@ from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
 
 
 def _rerun(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "rerun", *args], capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "rerun", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def _entities(rrd: Path) -> dict[str, set[str]]:
@@ -48,19 +49,29 @@ def runs(params: RobotParams, model: ReducedModel, line: FlexPath) -> dict[str, 
     return {"ac": ac, "pd": pd, "reduced": red, "robot": robot}
 
 
-def test_entity_tree_series_and_bounds(runs: dict[str, object], params: RobotParams,
-                                       model: ReducedModel, tmp_path: Path) -> None:  # fmt: skip
+def test_entity_tree_series_and_bounds(
+    runs: dict[str, object], params: RobotParams, model: ReducedModel, tmp_path: Path
+) -> None:
     robot = runs["robot"]
-    rrd = write_rrd(tmp_path / "two.rrd",
-                    {"ac": (runs["ac"], robot), "pd": (runs["pd"], robot)},  # type: ignore[dict-item]
-                    kinematics=model.kinematics, params=params, stress=True)  # fmt: skip
+    rrd = write_rrd(
+        tmp_path / "two.rrd",
+        {"ac": (runs["ac"], robot), "pd": (runs["pd"], robot)},  # type: ignore[dict-item]
+        kinematics=model.kinematics,
+        params=params,
+        stress=True,
+    )
     assert _rerun("rrd", "verify", str(rrd)).returncode == 0
     ent = _entities(rrd)
     assert "ViewCoordinates:xyz" in ent["/world"]  # z up
     assert "/world/ground/floor" in ent and "/world/path" in ent
     for label in ("ac", "pd"):
-        for part in ("link1/b1_p0", "link1/elbow_housing", "link2/b2_p8", "tip/tip",
-                     "base/shoulder_housing"):  # fmt: skip
+        for part in (
+            "link1/b1_p0",
+            "link1/elbow_housing",
+            "link2/b2_p8",
+            "tip/tip",
+            "base/shoulder_housing",
+        ):
             assert f"/world/{label}/robot/{part}" in ent, (label, part)
         assert {"/world/" + label + "/imu/elbow", "/world/" + label + "/imu/tcp"} <= set(ent)
     # series: each run, the desired signal once, the bounds; names (with units) on each
@@ -79,10 +90,14 @@ def test_entity_tree_series_and_bounds(runs: dict[str, object], params: RobotPar
     assert "bound 185 N m" in text and "bound 2.8 N m" in text
 
 
-def test_reduced_model_run_is_a_skeleton(runs: dict[str, object], model: ReducedModel,
-                                         tmp_path: Path) -> None:  # fmt: skip
-    rrd = write_rrd(tmp_path / "red.rrd", {"sim": (runs["reduced"], None)},  # type: ignore[dict-item]
-                    kinematics=model.kinematics)  # fmt: skip
+def test_reduced_model_run_is_a_skeleton(
+    runs: dict[str, object], model: ReducedModel, tmp_path: Path
+) -> None:
+    rrd = write_rrd(
+        tmp_path / "red.rrd",
+        {"sim": (runs["reduced"], None)},  # type: ignore[dict-item]
+        kinematics=model.kinematics,
+    )
     ent = _entities(rrd)
     assert "/world/sim/robot/skeleton" in ent and "/world/sim/imu/tcp" in ent
     assert not any(e.endswith("bound_upper") for e in ent)  # no params, no bounds

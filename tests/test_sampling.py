@@ -13,8 +13,15 @@ from flexsim.sampling import Perturbation, apply_sample, latin_hypercube, load_s
 
 def test_default_spec_lists_the_seven_parameters_and_their_ranges() -> None:
     spec = {p.name: p for p in load_spec()}
-    assert set(spec) == {"payload", "gear_stiffness", "wall_thickness", "beam_damping",
-                         "gear_damping", "rotor_inertia", "sensor_delay"}  # fmt: skip
+    assert set(spec) == {
+        "payload",
+        "gear_stiffness",
+        "wall_thickness",
+        "beam_damping",
+        "gear_damping",
+        "rotor_inertia",
+        "sensor_delay",
+    }
     assert (spec["payload"].low, spec["payload"].high) == (0.0, 5.0)
     assert (spec["gear_stiffness"].low, spec["gear_stiffness"].high) == (0.8, 1.2)
     assert spec["beam_damping"].distribution == "loguniform"
@@ -30,8 +37,11 @@ def test_latin_hypercube_is_seeded_stratified_and_in_range() -> None:
         v = np.array([s[p.name] for s in a])
         assert np.all((v >= p.low) & (v <= p.high))
         # one sample per 1/16 stratum of the distribution's quantile
-        u = (np.log(v / p.low) / np.log(p.high / p.low) if p.distribution == "loguniform"
-             else (v - p.low) / (p.high - p.low))  # fmt: skip
+        u = (
+            np.log(v / p.low) / np.log(p.high / p.low)
+            if p.distribution == "loguniform"
+            else (v - p.low) / (p.high - p.low)
+        )
         assert sorted(np.floor(u * 16).astype(int).tolist()) == list(range(16)), p.name
 
 
@@ -49,17 +59,26 @@ def test_apply_sample_scales_and_replaces(params: RobotParams) -> None:
 @pytest.mark.parametrize(
     ("body", "match"),
     [
-        ('[parameters.x]\nkey = "tube.colour"\nmode = "scale"\ndistribution = "uniform"\n'
-         "low = 1\nhigh = 2\n", "unknown key 'tube.colour'"),
-        ('[parameters.x]\nkey = "payload.mass"\nmode = "scale"\ndistribution = "normal"\n'
-         "low = 1\nhigh = 2\n", "distribution 'normal' must be one of"),
-        ('[parameters.x]\nkey = "payload.mass"\nmode = "value"\ndistribution = "uniform"\n'
-         "low = 3\nhigh = 2\n", "low <= high, got low = 3.0, high = 2.0"),
+        (
+            '[parameters.x]\nkey = "tube.colour"\nmode = "scale"\ndistribution = "uniform"\n'
+            "low = 1\nhigh = 2\n",
+            "unknown key 'tube.colour'",
+        ),
+        (
+            '[parameters.x]\nkey = "payload.mass"\nmode = "scale"\ndistribution = "normal"\n'
+            "low = 1\nhigh = 2\n",
+            "distribution 'normal' must be one of",
+        ),
+        (
+            '[parameters.x]\nkey = "payload.mass"\nmode = "value"\ndistribution = "uniform"\n'
+            "low = 3\nhigh = 2\n",
+            "low <= high, got low = 3.0, high = 2.0",
+        ),
         ('[parameters.x]\nkey = "payload.mass"\nmode = "value"\n', "lacks \\['distribution'"),
         ("[parameters\n", "not valid TOML"),
         ("title = 'no parameters'\n", r"needs a \[parameters.<name>\] table"),
     ],
-)  # fmt: skip
+)
 def test_bad_specs_name_the_problem(tmp_path: Path, body: str, match: str) -> None:
     f = tmp_path / "spec.toml"
     f.write_text(body)

@@ -123,13 +123,31 @@ def test_cli_limit_errors(
     assert not out.exists()
 
 
-def test_cli_plan_with_limit_and_shaper(tmp_path: pytest.TempPathFactory,
-                                       capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+def test_cli_plan_with_limit_and_shaper(
+    tmp_path: pytest.TempPathFactory, capsys: pytest.CaptureFixture[str]
+) -> None:
     import json
 
     out = tmp_path / "p.npz"  # type: ignore[operator]
-    code = main(["plan", "pctom", "--grid", "20", "--limit", "Q_A=170", "--limit", "ddQ_A=3e4",
-                 "--shaper", "zv", "--shaper-freq", "14", "--json", "--out", str(out)])  # fmt: skip
+    code = main(
+        [
+            "plan",
+            "pctom",
+            "--grid",
+            "20",
+            "--limit",
+            "Q_A=170",
+            "--limit",
+            "ddQ_A=3e4",
+            "--shaper",
+            "zv",
+            "--shaper-freq",
+            "14",
+            "--json",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["limits"]["Q_A"] == [170.0] * 3 and summary["limits"]["ddQ_A"] == [3e4] * 3

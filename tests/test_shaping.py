@@ -15,13 +15,16 @@ def _residual_amplitude(f_hz: float, zeta: float, shaper: Shaper, *, t_move: flo
     ramp-to-step input u (a fast linear ramp of length t_move, shaped), integrated exactly by
     the matrix exponential of the linear system."""
     w = 2 * np.pi * f_hz
-    sys = scipy.signal.StateSpace([[0, 1], [-(w**2), -2 * zeta * w]], [[0], [w**2]],
-                                  [[1, 0]], [[0]])  # fmt: skip
+    sys = scipy.signal.StateSpace(
+        [[0, 1], [-(w**2), -2 * zeta * w]], [[0], [w**2]], [[1, 0]], [[0]]
+    )
     T_end = t_move + shaper.duration
     t = np.linspace(0.0, T_end + 3.0 / f_hz, 20001)
     ramp = np.clip(t / t_move, 0.0, 1.0)
-    u = sum(a * np.clip((t - d) / t_move, 0.0, 1.0) for a, d in
-            zip(shaper.amplitudes, shaper.delays, strict=True))  # fmt: skip
+    u = sum(
+        a * np.clip((t - d) / t_move, 0.0, 1.0)
+        for a, d in zip(shaper.amplitudes, shaper.delays, strict=True)
+    )
     assert np.isclose(u[-1], ramp[-1])
     _, _, x = scipy.signal.lsim(sys, u, t)
     after = t > T_end
@@ -61,10 +64,10 @@ def test_residual_vibration_formula() -> None:
     np.testing.assert_allclose(residual_vibration(zvd, 10.0), 0.0, atol=1e-12)
     assert residual_vibration(ei, 10.0)[0] == pytest.approx(0.05, abs=1e-12)
     # insensitivity: 10 % off the design frequency, ZV leaves ~16 %, ZVD ~2.4 %, EI < 5 %
-    assert residual_vibration(zv, 11.0)[0] == pytest.approx(np.abs(np.cos(np.pi / 2 * 1.1)),
-                                                           rel=1e-9)  # fmt: skip
-    assert residual_vibration(zvd, 11.0)[0] == pytest.approx(np.cos(np.pi / 2 * 1.1) ** 2,
-                                                            rel=1e-9)  # fmt: skip
+    assert residual_vibration(zv, 11.0)[0] == pytest.approx(
+        np.abs(np.cos(np.pi / 2 * 1.1)), rel=1e-9
+    )
+    assert residual_vibration(zvd, 11.0)[0] == pytest.approx(np.cos(np.pi / 2 * 1.1) ** 2, rel=1e-9)
     assert residual_vibration(ei, 11.0)[0] < 0.05
     # damped: the damped shapers cancel the damped mode
     assert residual_vibration(make_shaper("zvd", 14.0, 0.08), 14.0, 0.08)[0] < 1e-12
@@ -132,8 +135,10 @@ def test_shaped_chain_is_a_chain() -> None:
     for j in range(3):  # the fourth derivative jumps at the knots: checked directly below
         fd = (sc.derivatives(t[1:-1] + h)[j] - sc.derivatives(t[1:-1] - h)[j]) / (2 * h)
         np.testing.assert_allclose(y[j + 1, 1:-1], fd, atol=1e-4 * (1 + np.abs(fd).max()))
-    direct = sum(a * spl.derivatives(t - d)[4] * ((t - d >= 0) & (t - d <= 1.0))[:, None]
-                 for a, d in zip(shaper.amplitudes, shaper.delays, strict=True))  # fmt: skip
+    direct = sum(
+        a * spl.derivatives(t - d)[4] * ((t - d >= 0) & (t - d <= 1.0))[:, None]
+        for a, d in zip(shaper.amplitudes, shaper.delays, strict=True)
+    )
     np.testing.assert_allclose(y[4], direct, atol=1e-12)
     np.testing.assert_allclose(y[0, -1], spl.derivatives([1.0])[0, 0], atol=1e-12)
     np.testing.assert_allclose(y[1:4][:, [0, -1]], 0.0, atol=1e-9)
@@ -153,8 +158,9 @@ def test_robust_shapers_closed_forms() -> None:
     a1 = (3 * X**2 + 2 * X + 3 * V**2) / (16 * X)
     np.testing.assert_allclose(make_shaper("ei2", f).amplitudes, [a1, 0.5 - a1, 0.5 - a1, a1])
     b1, b2 = (1 + 3 * V + 2 * np.sqrt(2 * V * (V + 1))) / 16, (1 - V) / 4
-    np.testing.assert_allclose(make_shaper("ei3", f).amplitudes,
-                               [b1, b2, 1 - 2 * (b1 + b2), b2, b1])  # fmt: skip
+    np.testing.assert_allclose(
+        make_shaper("ei3", f).amplitudes, [b1, b2, 1 - 2 * (b1 + b2), b2, b1]
+    )
     for kind, width in (("ei", 0.40), ("ei2", 0.72), ("ei3", 0.96), ("zvdd", 0.48)):
         s = make_shaper(kind, f)
         assert 2 * insensitivity(s, f) == pytest.approx(width, abs=0.01), kind
@@ -177,8 +183,11 @@ def test_si_shaper_keeps_the_band_at_the_least_duration(band: float) -> None:
     s = make_shaper("si", f, zeta, band=band)
     grid = f * np.linspace(1 - band, 1 + band, 401)
     assert np.max(residual_vibration(s, grid, zeta)) <= 0.05
-    covering = [k for k in ("zvd", "ei", "zvdd", "ei2", "ei3")
-                if insensitivity(make_shaper(k, f, zeta), f, zeta) >= band]  # fmt: skip
+    covering = [
+        k
+        for k in ("zvd", "ei", "zvdd", "ei2", "ei3")
+        if insensitivity(make_shaper(k, f, zeta), f, zeta) >= band
+    ]
     shortest = min(make_shaper(k, f, zeta).duration for k in covering)
     assert s.duration <= shortest + 1e-12
     q, shifts = s.quantized(s.delays[1] / 3)  # planned in: the band survives quantization

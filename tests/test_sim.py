@@ -79,8 +79,9 @@ def test_feedforward_is_exact_on_the_beam_model(model: ReducedModel, fig6: Traje
     (measured 0.18 m/s^2 peak)."""
     assert model.beam_compliance
     law = make_controller("ac", model)
-    zero = dataclasses.replace(law.gains, K_PM=np.zeros(3), K_DM=np.zeros(3),
-                               K_PQ=np.zeros(3), K_DQ=np.zeros(3))  # fmt: skip
+    zero = dataclasses.replace(
+        law.gains, K_PM=np.zeros(3), K_DM=np.zeros(3), K_PQ=np.zeros(3), K_DQ=np.zeros(3)
+    )
     opts = SimOptions(sensor_delay=0.0, hold=0.3)
     ff = simulate(ReducedPlant(model), make_controller("ac", model, gains=zero), fig6, opts)
     assert np.max(np.abs(ff["q_A"] - ff["q_A_des"])) < 1e-6
@@ -195,8 +196,9 @@ def test_single_factorization_step_equals_implicitfast(robot) -> None:  # type: 
     fast = MjcfPlant(robot).model
     assert fast is not robot.model
     assert fast.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
-    np.testing.assert_allclose(fast.dof_armature - robot.model.dof_armature,
-                               fast.opt.timestep * robot.model.dof_damping)  # fmt: skip
+    np.testing.assert_allclose(
+        fast.dof_armature - robot.model.dof_armature, fast.opt.timestep * robot.model.dof_damping
+    )
     datas = [mujoco.MjData(m) for m in (robot.model, fast)]
     acc = []
     for m, d in zip((robot.model, fast), datas, strict=True):
@@ -243,8 +245,9 @@ def test_trajectory_interpolation_is_exact_for_polynomials() -> None:
         moving.flat_output_at(tq)
 
 
-def test_run_log_roundtrip_and_rrd(tmp_path: Path, mjcf_runs: dict[str, RunLog],
-                                   robot, model: ReducedModel) -> None:  # type: ignore[no-untyped-def] # fmt: skip
+def test_run_log_roundtrip_and_rrd(
+    tmp_path: Path, mjcf_runs: dict[str, RunLog], robot, model: ReducedModel
+) -> None:  # type: ignore[no-untyped-def]
     r = mjcf_runs["ac"]
     out = r.save(tmp_path / "run.npz")
     back = RunLog.load(out)

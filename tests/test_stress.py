@@ -155,8 +155,10 @@ def test_corner_rows_derivatives_match_finite_differences(model: ReducedModel) -
     for j in range(nu):
         e = np.zeros(nu)
         e[j] = h
-        J_fd[:, j] = (np.asarray(point.g(u + e, theta)).ravel()[r]
-                      - np.asarray(point.g(u - e, theta)).ravel()[r]) / (2 * h)  # fmt: skip
+        J_fd[:, j] = (
+            np.asarray(point.g(u + e, theta)).ravel()[r]
+            - np.asarray(point.g(u - e, theta)).ravel()[r]
+        ) / (2 * h)
         gp = np.asarray(point.jac(u + e, theta).full()).T @ lam
         gm = np.asarray(point.jac(u - e, theta).full()).T @ lam
         H_fd[:, j] = (gp - gm) / (2 * h)

@@ -26,8 +26,14 @@ CONFIG = StudyConfig(samples=2, seed=3, cases=("ptptom_elastic",), grid=30, hold
 
 
 def _spec(**kw: object) -> tuple[Perturbation, ...]:
-    base = {"name": "payload", "key": "payload.mass", "mode": "value", "distribution": "uniform",
-            "low": 0.0, "high": 2.0}  # fmt: skip
+    base = {
+        "name": "payload",
+        "key": "payload.mass",
+        "mode": "value",
+        "distribution": "uniform",
+        "low": 0.0,
+        "high": 2.0,
+    }
     return (Perturbation(**{**base, **kw}),)  # type: ignore[arg-type]
 
 
@@ -49,16 +55,23 @@ def test_reserved_and_repeated_names_and_cases_are_refused() -> None:
     ("spec", "match"),
     [
         (_spec(low=-1.0), r"payload.*at -1: .*must be >= 0"),
-        (_spec(name="delay", key="sim.sensor_delay", mode="value", low=0.0, high=0.5),
-         r"sensor_delay must be in \[0, 0.1\]"),
-        (_spec(name="far", key="path.end", mode="scale", low=0.9, high=1.1),
-         "does not change the simulated MJCF robot"),
-        (_spec(name="bound", key="limits.Q_A", mode="scale", low=0.9, high=1.1),
-         "does not change the simulated MJCF robot"),
+        (
+            _spec(name="delay", key="sim.sensor_delay", mode="value", low=0.0, high=0.5),
+            r"sensor_delay must be in \[0, 0.1\]",
+        ),
+        (
+            _spec(name="far", key="path.end", mode="scale", low=0.9, high=1.1),
+            "does not change the simulated MJCF robot",
+        ),
+        (
+            _spec(name="bound", key="limits.Q_A", mode="scale", low=0.9, high=1.1),
+            "does not change the simulated MJCF robot",
+        ),
     ],
-)  # fmt: skip
-def test_spec_ranges_are_checked_before_running(spec: tuple[Perturbation, ...], match: str,
-                                                 tmp_path: Path) -> None:  # fmt: skip
+)
+def test_spec_ranges_are_checked_before_running(
+    spec: tuple[Perturbation, ...], match: str, tmp_path: Path
+) -> None:
     with pytest.raises(ParameterError, match=match):
         run_study(dataclasses.replace(CONFIG, spec=spec), tmp_path, workers=1)
     assert not (tmp_path / "table.csv").exists()
@@ -139,8 +152,13 @@ def test_scheduler_addresses_are_checked_and_every_plain_tcp_is_warned() -> None
         check_scheduler("tls://127.0.0.1:8786", None, said.append)
     with pytest.raises(ValueError, match="must be tcp://host:port or tls://"):
         check_scheduler("http://x:1", None, said.append)
-    for bad in ("tcp://127.0.0.1:80x", "tcp://127.0.0.1", "tcp://:8786", "tcp://h:0",
-                "tcp://h:70000"):  # fmt: skip
+    for bad in (
+        "tcp://127.0.0.1:80x",
+        "tcp://127.0.0.1",
+        "tcp://:8786",
+        "tcp://h:0",
+        "tcp://h:70000",
+    ):
         with pytest.raises(ValueError, match="a host and a port in 1-65535"):
             check_scheduler(bad, None, said.append)
     for bad_s in (0.0, -1.0, float("nan"), float("inf")):
@@ -156,10 +174,22 @@ def test_a_scheduler_that_does_not_answer_fails_within_its_timeout() -> None:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # closed again: nothing listens there
     t0 = time.monotonic()
-    with pytest.raises(OSError, match=rf"no Dask scheduler answered at tcp://127.0.0.1:{port} "
-                                      r"within 1 s"):  # fmt: skip
-        list(execute([_Index(0)], _never, None, _never, workers=1,
-                     scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=1.0))  # fmt: skip
+    with pytest.raises(
+        OSError,
+        match=rf"no Dask scheduler answered at tcp://127.0.0.1:{port} "
+        r"within 1 s",
+    ):
+        list(
+            execute(
+                [_Index(0)],
+                _never,
+                None,
+                _never,
+                workers=1,
+                scheduler=f"tcp://127.0.0.1:{port}",
+                connect_timeout=1.0,
+            )
+        )
     # a hang check (30x the timeout; Dask's own default waits 30 s), not a speed target
     assert time.monotonic() - t0 < 30
 
@@ -181,13 +211,51 @@ def _certificates(folder: Path) -> dict[str, Path]:
     ext = folder / "ext.cnf"
     ext.write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
     run = [
-        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", ca_key, "-out", ca, "-days",
-         "1", "-subj", "/CN=flexsim test CA"],
-        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", csr, "-subj",
-         "/CN=127.0.0.1"],
-        ["x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial", "-out", cert,
-         "-days", "1", "-extfile", ext],
-    ]  # fmt: skip
+        [
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            ca_key,
+            "-out",
+            ca,
+            "-days",
+            "1",
+            "-subj",
+            "/CN=flexsim test CA",
+        ],
+        [
+            "req",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            key,
+            "-out",
+            csr,
+            "-subj",
+            "/CN=127.0.0.1",
+        ],
+        [
+            "x509",
+            "-req",
+            "-in",
+            csr,
+            "-CA",
+            ca,
+            "-CAkey",
+            ca_key,
+            "-CAcreateserial",
+            "-out",
+            cert,
+            "-days",
+            "1",
+            "-extfile",
+            ext,
+        ],
+    ]
     for args in run:
         subprocess.run(["openssl", *map(str, args)], check=True, capture_output=True)
     both = folder / "both.pem"
@@ -200,16 +268,30 @@ def test_study_over_tls_on_loopback(tmp_path: Path) -> None:
     from distributed import LocalCluster, Security
 
     c = _certificates(tmp_path)
-    sec = Security(tls_ca_file=str(c["ca"]), tls_client_cert=str(c["cert"]),
-                   tls_client_key=str(c["key"]), tls_scheduler_cert=str(c["cert"]),
-                   tls_scheduler_key=str(c["key"]), tls_worker_cert=str(c["cert"]),
-                   tls_worker_key=str(c["key"]), require_encryption=True)  # fmt: skip
-    opts = {"n_workers": 1, "threads_per_worker": 1, "processes": False, "protocol": "tls://",
-            "host": "127.0.0.1", "security": sec, "dashboard_address": None}  # fmt: skip
+    sec = Security(
+        tls_ca_file=str(c["ca"]),
+        tls_client_cert=str(c["cert"]),
+        tls_client_key=str(c["key"]),
+        tls_scheduler_cert=str(c["cert"]),
+        tls_scheduler_key=str(c["key"]),
+        tls_worker_cert=str(c["cert"]),
+        tls_worker_key=str(c["key"]),
+        require_encryption=True,
+    )
+    opts = {
+        "n_workers": 1,
+        "threads_per_worker": 1,
+        "processes": False,
+        "protocol": "tls://",
+        "host": "127.0.0.1",
+        "security": sec,
+        "dashboard_address": None,
+    }
     with LocalCluster(**opts) as cluster:
         assert cluster.scheduler_address.startswith("tls://")
-        table = run_study(CONFIG, tmp_path / "tls", scheduler=cluster.scheduler_address,
-                          security=sec)  # fmt: skip
+        table = run_study(
+            CONFIG, tmp_path / "tls", scheduler=cluster.scheduler_address, security=sec
+        )
         # without the certificates a client cannot join
         with pytest.raises(ValueError, match="needs --tls-ca-file"):
             run_study(CONFIG, tmp_path / "plain", scheduler=cluster.scheduler_address)
@@ -261,8 +343,19 @@ def test_ctrl_c_is_one_line_and_workers_die_with_a_killed_parent(tmp_path: Path)
 
     # 5000 samples of about 0.25 s each: an interrupt that waited for the queued samples (the
     # process pool's own exit does) would not end within the timeout below
-    args = [sys.executable, "-m", "flexsim", "mismatch", "--samples", "5000", "--quick",
-            "--workers", "2", "--cases", "ptptom_elastic"]  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "flexsim",
+        "mismatch",
+        "--samples",
+        "5000",
+        "--quick",
+        "--workers",
+        "2",
+        "--cases",
+        "ptptom_elastic",
+    ]
     for sig in (signal.SIGINT, signal.SIGKILL):
         out = tmp_path / sig.name
         table = out / "mismatch" / "table.csv"
@@ -270,16 +363,23 @@ def test_ctrl_c_is_one_line_and_workers_die_with_a_killed_parent(tmp_path: Path)
         with open(log, "w") as err_file:
             # a runner started in the background (SIGINT ignored, which children inherit) must
             # not turn Ctrl-C into a no-op for the command under test
-            proc = subprocess.Popen([*args, "--out", str(out)], stdout=subprocess.DEVNULL,
-                                    stderr=err_file, preexec_fn=_default_sigint)  # fmt: skip
+            proc = subprocess.Popen(
+                [*args, "--out", str(out)],
+                stdout=subprocess.DEVNULL,
+                stderr=err_file,
+                preexec_fn=_default_sigint,
+            )
         try:
             deadline, workers = time.monotonic() + 180, []
             # interrupted once samples finish, so the test sees that the finished ones stay
             while time.monotonic() < deadline and (len(workers) < 2 or _rows(table) < 2):
                 time.sleep(0.5)
                 if len(workers) < 2:
-                    workers = [c for c in _children(proc.pid) if "spawn_main" in
-                               Path(f"/proc/{c}/cmdline").read_text(errors="replace")]  # fmt: skip
+                    workers = [
+                        c
+                        for c in _children(proc.pid)
+                        if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")
+                    ]
             assert len(workers) >= 2 and _rows(table) >= 2, "the pool did not start"
             seen = _rows(table)
             proc.send_signal(sig)

@@ -42,5 +42,8 @@ def test_append_after_a_torn_line_cuts_it_off(tmp_path: Path) -> None:
         f.write("1,a,0.")
     append_rows(t, _rows(1), COLS)
     assert [(r["sample"], r["case"]) for r in read_rows(t)] == [
-        ("0", "a"), ("0", "b"), ("1", "a"), ("1", "b")
-    ]  # fmt: skip
+        ("0", "a"),
+        ("0", "b"),
+        ("1", "a"),
+        ("1", "b"),
+    ]

@@ -47,8 +47,9 @@ def test_motions_are_seeded_and_keep_the_region_rules(params: RobotParams) -> No
     with pytest.raises(ValueError, match="number of motions"):
         sample_motions(kin, 0, 1)
     with pytest.raises(ValueError, match="keeps the rules"):
-        sample_motions(kin, 1, 1, Region(radius=(1.0, 1.01), height=(0.0, 0.01),
-                                         azimuth_deg=(0.0, 0.1)))  # fmt: skip
+        sample_motions(
+            kin, 1, 1, Region(radius=(1.0, 1.01), height=(0.0, 0.01), azimuth_deg=(0.0, 0.1))
+        )
     with pytest.raises(ValueError, match="low < high"):
         Region(radius=(1.5, 1.0))
 
@@ -89,8 +90,9 @@ def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Pat
 
     inline = run_workspace(CONFIG, tmp_path / "inline", workers=1)
     assert inline.read_bytes() == pool_table.read_bytes()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:  # fmt: skip
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         on_dask = run_workspace(CONFIG, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert on_dask.read_bytes() == pool_table.read_bytes()
 
@@ -115,9 +117,22 @@ def test_summary_answers_in_numbers(pool_table: Path) -> None:
     assert [m["id"] for m in summary["motions"]] == [0, 1]
     assert {"start", "end", "length"} <= set(summary["motions"][0])
     run = summary["runs"][0]
-    need = {"motion", "problem", "case", "t_e", "residual_vibration", "residual_low",
-            "residual_high", "stop_error", "max_sigma_b_ratio", "max_sigma_b_combined_ratio",
-            "max_abs_dQ_A", "end_mode_hz", "end_mode_zeta", "run"}  # fmt: skip
+    need = {
+        "motion",
+        "problem",
+        "case",
+        "t_e",
+        "residual_vibration",
+        "residual_low",
+        "residual_high",
+        "stop_error",
+        "max_sigma_b_ratio",
+        "max_sigma_b_combined_ratio",
+        "max_abs_dQ_A",
+        "end_mode_hz",
+        "end_mode_zeta",
+        "run",
+    }
     assert need <= set(run)
     saved = json.loads((pool_table.parent / "summary.json").read_text())
     assert saved["analysis"] == json.loads(json.dumps(summary["analysis"]))
@@ -130,16 +145,34 @@ def test_analysis_on_known_rows() -> None:
     """Two motions: the elastic bounds help on one; the mode-aware plan is 20 % slower on
     both and vibrates more than the elastic one on motion 1."""
     rows = []
-    values = {("elastic", 0): (1.0, 1.0), ("none", 0): (0.8, 2.0), ("mode_aware", 0): (1.2, 0.1),
-              ("elastic", 1): (2.0, 1.0), ("none", 1): (1.6, 0.5),
-              ("mode_aware", 1): (2.4, 1.5)}  # fmt: skip
+    values = {
+        ("elastic", 0): (1.0, 1.0),
+        ("none", 0): (0.8, 2.0),
+        ("mode_aware", 0): (1.2, 0.1),
+        ("elastic", 1): (2.0, 1.0),
+        ("none", 1): (1.6, 0.5),
+        ("mode_aware", 1): (2.4, 1.5),
+    }
     for p in PROBLEMS:
         for (c, m), (t_e, res) in values.items():
-            row = {k: 0.5 for k in ("residual_low", "residual_high", "residual_share_x",
-                                    "residual_share_y", "residual_share_z", "stop_error",
-                                    "rms_tcp_acc_error", "max_sigma_b_ratio",
-                                    "max_sigma_b_combined_ratio", "max_abs_Q_A",
-                                    "max_abs_dQ_A", "end_mode_hz", "end_mode_zeta")}  # fmt: skip
+            row = {
+                k: 0.5
+                for k in (
+                    "residual_low",
+                    "residual_high",
+                    "residual_share_x",
+                    "residual_share_y",
+                    "residual_share_z",
+                    "stop_error",
+                    "rms_tcp_acc_error",
+                    "max_sigma_b_ratio",
+                    "max_sigma_b_combined_ratio",
+                    "max_abs_Q_A",
+                    "max_abs_dQ_A",
+                    "end_mode_hz",
+                    "end_mode_zeta",
+                )
+            }
             row.update(motion=m, problem=p, case=c, t_e=t_e, residual_vibration=res, error="")
             rows.append(row)
     a = analyse(rows, 2)["path"]

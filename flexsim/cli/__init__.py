@@ -115,8 +115,11 @@ def main(argv: Sequence[str] | None = None, *, _last: bool = False) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
-        print("flexsim: interrupted; no half-written file is left, running the command again "
-              "resumes or redoes the work", file=sys.stderr)  # fmt: skip
+        print(
+            "flexsim: interrupted; no half-written file is left, running the command again "
+            "resumes or redoes the work",
+            file=sys.stderr,
+        )
         return 130
     except Exception as e:
         code = exit_code(e)

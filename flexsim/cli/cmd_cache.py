@@ -26,8 +26,7 @@ PARTS = {"codegen": "compiled CasADi functions and control loops", "plans": "pla
 
 def _size(folder: Path) -> tuple[int, int]:
     """(files, bytes) of the regular files under ``folder``; links are not followed."""
-    files = [Path(here) / f for here, _, names in os.walk(folder, followlinks=False)
-             for f in names]  # fmt: skip
+    files = [Path(here) / f for here, _, names in os.walk(folder, followlinks=False) for f in names]
     files = [p for p in files if p.is_file() and not p.is_symlink()]
     return len(files), sum(p.stat().st_size for p in files)
 
@@ -64,8 +63,13 @@ def info(args: argparse.Namespace, report: Reporter) -> int:
         parts[name] = {"path": str(root / name), "files": n, "bytes": size, "holds": what}
     job = background_job(root / "codegen")
     failed = sorted(p.name for p in (root / "codegen").glob("*.failed"))
-    data = {"root": str(root), "unsafe": unsafe, "parts": parts, "background_compile": job,
-            "failed": failed}  # fmt: skip
+    data = {
+        "root": str(root),
+        "unsafe": unsafe,
+        "parts": parts,
+        "background_compile": job,
+        "failed": failed,
+    }
     if args.json:
         print_json(data, units={"bytes": "B", "age_s": "s"})
         return 0
@@ -76,8 +80,10 @@ def info(args: argparse.Namespace, report: Reporter) -> int:
         print("no background compile")
     else:
         state = "running" if job["running"] else "not running (a stale lock)"
-        print(f"background compile: pid {job['pid']}, {state}, started {job['age_s']:.0f} s ago; "
-              f"waiting: {', '.join(job['pending']) or 'none'}")  # fmt: skip
+        print(
+            f"background compile: pid {job['pid']}, {state}, started {job['age_s']:.0f} s ago; "
+            f"waiting: {', '.join(job['pending']) or 'none'}"
+        )
     if failed:
         print(f"failed compiles (not retried): {', '.join(failed)}")
     return 0
@@ -95,8 +101,10 @@ def clear(args: argparse.Namespace, report: Reporter) -> int:
         # the job compiles from its pending source and releases the lock when done
         keep = {root / "codegen" / "background.lock"}
         keep |= {root / "codegen" / p for p in job["pending"]}
-        report(f"a background compile (pid {job['pid']}) is running: its source and lock are "
-               "kept until it ends")  # fmt: skip
+        report(
+            f"a background compile (pid {job['pid']}) is running: its source and lock are "
+            "kept until it ends"
+        )
     freed = 0
     for name in names:
         folder = root / name

@@ -82,10 +82,19 @@ def poly(args: argparse.Namespace, report: Reporter) -> int:
         "out": str(out),
     }
     if args.json:
-        print_json(summary, units={"duration": "s", "peak_tcp_acceleration": "m/s^2",
-                                   "max_abs_Q_M_motor": "N m (motor side)", "max_abs_Q_A": "N m",
-                                   "max_abs_dQ_A": "N m/s", "path.start": "m", "path.end": "m",
-                                   "payload": "kg"})  # fmt: skip
+        print_json(
+            summary,
+            units={
+                "duration": "s",
+                "peak_tcp_acceleration": "m/s^2",
+                "max_abs_Q_M_motor": "N m (motor side)",
+                "max_abs_Q_A": "N m",
+                "max_abs_dQ_A": "N m/s",
+                "path.start": "m",
+                "path.end": "m",
+                "payload": "kg",
+            },
+        )
         return 0
     print(
         f"polynomial of degree {args.degree}, {traj.duration:.4f} s, {len(traj.t)} samples; "
@@ -103,8 +112,9 @@ def _parse_limits(items: Sequence[str]) -> dict[str, list[float]]:
         if not sep or not name:
             raise InputError(f"--limit must be NAME=VALUE or NAME=V1,V2,V3, got {item!r}")
         if name.strip() in out:
-            raise InputError(f"--limit {name.strip()} is given twice ({items!r}); give each "
-                             "bound once")  # fmt: skip
+            raise InputError(
+                f"--limit {name.strip()} is given twice ({items!r}); give each bound once"
+            )
         try:
             out[name.strip()] = [float(v) for v in value.split(",")]
         except ValueError:
@@ -141,8 +151,9 @@ def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:
         modes = end_pose_modes(model)
         freqs = [m.frequency_hz for m in modes]
         damping = [m.damping_ratio for m in modes] if not args.shaper_damping else damping
-    return make_shaper(args.shaper, freqs, damping if len(damping) > 1 else damping[0],
-                       band=band or 0.0)  # fmt: skip
+    return make_shaper(
+        args.shaper, freqs, damping if len(damping) > 1 else damping[0], band=band or 0.0
+    )
 
 
 def timeopt(args: argparse.Namespace, report: Reporter) -> int:
@@ -164,8 +175,9 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     # explicit bounds and shaper replace the mode-aware plan's
     limits = {**opts.limits, **given}
     if {"sigma_corner", "M_corner"} & set(given):  # the corner bound given either way
-        limits = {k: v for k, v in limits.items()
-                  if k in given or k not in ("sigma_corner", "M_corner")}  # fmt: skip
+        limits = {
+            k: v for k, v in limits.items() if k in given or k not in ("sigma_corner", "M_corner")
+        }
     opts = dataclasses.replace(
         opts,
         limits=limits,

@@ -15,12 +15,19 @@ from flexsim.reduced import build_reduced_model
 __all__ = ["modes", "simulate"]
 
 # the plain names of flexsim.metrics with a units map, the convention of every command's JSON
-SIMULATE_UNITS = {"rms_tcp_acc_error": "m/s^2", "residual_vibration": "m/s^2",
-                  "residual_low": "m/s^2", "residual_high": "m/s^2", "stop_error": "m/s^2",
-                  "max_abs_u_motor": "N m (motor side)", "max_abs_Q_A": "N m",
-                  "realtime_factor": "1 (simulated / wall time)", "payload": "kg",
-                  "adaptation": "kg, m, s (per key's suffix: the adaptation's own record)",
-                  "residual_axis_share": "1 (x, y, z of the TCP sensor)"}  # fmt: skip
+SIMULATE_UNITS = {
+    "rms_tcp_acc_error": "m/s^2",
+    "residual_vibration": "m/s^2",
+    "residual_low": "m/s^2",
+    "residual_high": "m/s^2",
+    "stop_error": "m/s^2",
+    "max_abs_u_motor": "N m (motor side)",
+    "max_abs_Q_A": "N m",
+    "realtime_factor": "1 (simulated / wall time)",
+    "payload": "kg",
+    "adaptation": "kg, m, s (per key's suffix: the adaptation's own record)",
+    "residual_axis_share": "1 (x, y, z of the TCP sensor)",
+}
 
 
 def simulate(args: argparse.Namespace, report: Reporter) -> int:
@@ -70,9 +77,11 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
 
         settle = ADAPTIVE_SETTLE if args.adaptive else 0.3
     opts = SimOptions(
-        settle=settle, hold=args.hold, sensor_delay=args.delay,
+        settle=settle,
+        hold=args.hold,
+        sensor_delay=args.delay,
         noise=SensorNoise(acc=args.noise_acc, seed=args.seed),
-    )  # fmt: skip
+    )
     adapter = None
     if args.adaptive:
         from flexsim.adaptive import AdaptOptions, PayloadAdapter
@@ -87,9 +96,13 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
     if args.rrd or args.spawn or args.connect:
         try:
             rrd = record_runs(
-                {args.plant: (run, robot)}, path=args.rrd, kinematics=model.kinematics,
-                params=params, spawn=args.spawn, connect=args.connect,
-            )  # fmt: skip
+                {args.plant: (run, robot)},
+                path=args.rrd,
+                kinematics=model.kinematics,
+                params=params,
+                spawn=args.spawn,
+                connect=args.connect,
+            )
         except BaseException:
             out.unlink(missing_ok=True)  # the run log and its recording: both or neither
             raise
@@ -118,19 +131,26 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         print_json(summary, units=SIMULATE_UNITS)
         return 0
     resid = summary["residual_vibration"]
-    print(f"{args.controller.upper()} on the {args.plant} plant: RMS TCP-acceleration error "
-          f"{summary['rms_tcp_acc_error']:.4f} m/s^2, residual vibration "
-          + (f"{resid:.4f} m/s^2" if resid is not None
-             else f"- (hold shorter than {RESIDUAL_WINDOW} s)")
-          + f"; {summary['realtime_factor']:.1f}x real time")  # fmt: skip
+    print(
+        f"{args.controller.upper()} on the {args.plant} plant: RMS TCP-acceleration error "
+        f"{summary['rms_tcp_acc_error']:.4f} m/s^2, residual vibration "
+        + (
+            f"{resid:.4f} m/s^2"
+            if resid is not None
+            else f"- (hold shorter than {RESIDUAL_WINDOW} s)"
+        )
+        + f"; {summary['realtime_factor']:.1f}x real time"
+    )
     a = summary["adaptation"]
     if a is not None:
         if a["fell_back"]:
             print(f"adaptive: fell back to the nominal plan ({a.get('reason', '')})")
         elif a.get("held"):
-            print(f"adaptive: payload {a['payload_identified_kg']:.3f} kg, no plan is safe for "
-                  f"it ({a.get('reason', '')}): the arm held at the start, the motion not "
-                  "started")  # fmt: skip
+            print(
+                f"adaptive: payload {a['payload_identified_kg']:.3f} kg, no plan is safe for "
+                f"it ({a.get('reason', '')}): the arm held at the start, the motion not "
+                "started"
+            )
         else:
             print(
                 f"adaptive: payload {a['payload_identified_kg']:.3f} +- "
@@ -158,22 +178,35 @@ def modes(args: argparse.Namespace, report: Reporter) -> int:
     for i, s in enumerate(sigmas):  # one pose at a time, so the progress says where it is
         report(f"modes at sigma = {s:.3f} ({i + 1} of {len(sigmas)})")
         poses += modes_along_path(
-            robot, model, [s], law=law, sensor_delay=args.delay, n_modes=args.modes,
+            robot,
+            model,
+            [s],
+            law=law,
+            sensor_delay=args.delay,
+            n_modes=args.modes,
             max_frequency_hz=args.max_frequency,
-        )  # fmt: skip
+        )
     if args.json:
-        print_json({"controller": args.controller, "poses": [p.as_dict() for p in poses]},
-                   units={"frequency_hz": "Hz", "q_A": "rad"})  # fmt: skip
+        print_json(
+            {"controller": args.controller, "poses": [p.as_dict() for p in poses]},
+            units={"frequency_hz": "Hz", "q_A": "rad"},
+        )
         return 0
     for p in poses:
         print(f"sigma = {p.sigma:.3f}  q_A = {vec(p.q_A)} rad")
-        for title, ms in (("locked motors", p.locked),
-                          (f"closed loop ({args.controller})", p.closed_loop)):  # fmt: skip
+        for title, ms in (
+            ("locked motors", p.locked),
+            (f"closed loop ({args.controller})", p.closed_loop),
+        ):
             if not ms:
                 continue
-            print(f"  {title}: {'f [Hz]':>8} {'zeta':>7} {'label':<13} {'out of plane':>12} "
-                  f"{'TCP share':>9}")  # fmt: skip
+            print(
+                f"  {title}: {'f [Hz]':>8} {'zeta':>7} {'label':<13} {'out of plane':>12} "
+                f"{'TCP share':>9}"
+            )
             for m in ms:
-                print(f"  {'':<{len(title)}}  {m.frequency_hz:8.2f} {m.damping_ratio:7.3f} "
-                      f"{m.label:<13} {m.out_of_plane:12.2f} {m.tcp_share:9.3f}")  # fmt: skip
+                print(
+                    f"  {'':<{len(title)}}  {m.frequency_hz:8.2f} {m.damping_ratio:7.3f} "
+                    f"{m.label:<13} {m.out_of_plane:12.2f} {m.tcp_share:9.3f}"
+                )
     return 0

@@ -16,8 +16,9 @@ __all__ = ["experiment", "mismatch", "pareto", "reproduce", "workspace"]
 def reproduce(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.experiments.reproduce import reproduce as run_reproduce
 
-    ctx = Context(args.out, args.params, quick=args.quick, use_cache=not args.no_cache,
-                  progress=report)  # fmt: skip
+    ctx = Context(
+        args.out, args.params, quick=args.quick, use_cache=not args.no_cache, progress=report
+    )
     run_reproduce(ctx)
     print((args.out / "summary.md").read_text())
     return 0
@@ -26,8 +27,9 @@ def reproduce(args: argparse.Namespace, report: Reporter) -> int:
 def pareto(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.experiments.pareto import pareto as run_pareto
 
-    ctx = Context(args.out, args.params, quick=args.quick, use_cache=not args.no_cache,
-                  progress=report)  # fmt: skip
+    ctx = Context(
+        args.out, args.params, quick=args.quick, use_cache=not args.no_cache, progress=report
+    )
     run_pareto(ctx)
     print((args.out / "pareto" / "summary.md").read_text())
     return 0
@@ -51,21 +53,31 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     check_options({k: v for k, v in vars(args).items() if k != "wall_tolerance"}, cli=True)
     security = _security(args)
     config = StudyConfig(
-        samples=args.samples, seed=args.seed, spec=load_spec(args.spec), cases=cases,
+        samples=args.samples,
+        seed=args.seed,
+        spec=load_spec(args.spec),
+        cases=cases,
         grid=50 if args.quick else 200,
         params_path=str(args.params) if args.params is not None else None,
-        adaptive=args.adaptive, settle=ADAPTIVE_SETTLE if args.adaptive else 0.1,
+        adaptive=args.adaptive,
+        settle=ADAPTIVE_SETTLE if args.adaptive else 0.1,
         wall_tolerance=args.wall_tolerance,
         **({} if args.adapt_margin is None else {"adapt_margin_per_kg": args.adapt_margin}),
-    )  # fmt: skip
+    )
     for other in args.compare:
         if not (other / "summary.json").is_file():
             raise InputError(f"--compare {other}: no mismatch study there (summary.json missing)")
     compare_studies(args.compare)  # each one readable, before the study runs
     folder = args.out / ("mismatch_adaptive" if args.adaptive else "mismatch")
-    run_study(config, folder, workers=args.workers, scheduler=args.scheduler, security=security,
-              connect_timeout=check_connect_timeout(args.connect_timeout),
-              progress=report)  # fmt: skip
+    run_study(
+        config,
+        folder,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        security=security,
+        connect_timeout=check_connect_timeout(args.connect_timeout),
+        progress=report,
+    )
     write_report(config, folder, study_trajectories(config), compare=args.compare)
     report(f"wrote {folder / 'summary.md'}")
     print((folder / "summary.md").read_text())
@@ -83,9 +95,15 @@ def workspace(args: argparse.Namespace, report: Reporter) -> int:
     config = WorkspaceConfig(motions=motions, seed=args.seed, grid=grid, params_path=params_path)
     security = _security(args)
     folder = args.out / "workspace"
-    run_workspace(config, folder, workers=args.workers, scheduler=args.scheduler,
-                  security=security, connect_timeout=check_connect_timeout(args.connect_timeout),
-                  progress=report)  # fmt: skip
+    run_workspace(
+        config,
+        folder,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        security=security,
+        connect_timeout=check_connect_timeout(args.connect_timeout),
+        progress=report,
+    )
     write_report(config, folder)
     report(f"wrote {folder / 'summary.md'}")
     print((folder / "summary.md").read_text())
@@ -127,5 +145,9 @@ def _security(args: argparse.Namespace) -> object | None:
     from flexsim._exports import require
 
     security = require("distributed", "dask", "a TLS Dask cluster").Security
-    return security(tls_ca_file=str(args.tls_ca_file), tls_client_cert=str(args.tls_cert),
-                    tls_client_key=str(args.tls_key), require_encryption=True)  # fmt: skip
+    return security(
+        tls_ca_file=str(args.tls_ca_file),
+        tls_client_cert=str(args.tls_cert),
+        tls_client_key=str(args.tls_key),
+        require_encryption=True,
+    )

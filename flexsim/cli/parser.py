@@ -144,12 +144,15 @@ def _margin_per_kg(text: str) -> float:
 
 def _adapt_margin(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--adapt-margin", type=_margin_per_kg, default=None, metavar="PER_KG",
+        "--adapt-margin",
+        type=_margin_per_kg,
+        default=None,
+        metavar="PER_KG",
         help="with --adaptive: tighten the adapted plan's elastic bounds by this fraction per kg "
         "of payload change, up to 0.1 (default 0.03: the identified model is an effective "
         "one; 0 plans to the bounds themselves, as fast as a plan with the payload known; "
         "docs/adaptive.md)",
-    )  # fmt: skip
+    )
 
 
 def _json(p: argparse.ArgumentParser, what: str = "typed JSON") -> None:
@@ -545,8 +548,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="CA certificate the tls:// scheduler's certificate is checked against",
     )
-    mm.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
-                    help="how long to wait for the --scheduler to answer (default 10)")  # fmt: skip
+    mm.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the --scheduler to answer (default 10)",
+    )
     mm.add_argument("--tls-cert", type=Path, default=None, help="this client's TLS certificate")
     mm.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
     mm.add_argument("--quick", action="store_true", help="plans on N = 50 (default 200)")
@@ -603,8 +611,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="Dask scheduler address, tls://host:8786 (with the three --tls options) or "
         "tcp://host:8786 (unencrypted: whoever reaches the port runs code on the workers)",
     )
-    ws.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
-                    help="how long to wait for the --scheduler to answer (default 10)")  # fmt: skip
+    ws.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the --scheduler to answer (default 10)",
+    )
     ws.add_argument("--tls-ca-file", type=Path, default=None, help="CA certificate (tls://)")
     ws.add_argument("--tls-cert", type=Path, default=None, help="this client's TLS certificate")
     ws.add_argument("--tls-key", type=Path, default=None, help="this client's TLS private key")
