@@ -278,7 +278,8 @@ def test_adaptation_needs_room_in_the_settle_phase(model: ReducedModel, plan: Tr
         )
 
 
-@pytest.mark.parametrize("kind", ["pctom", pytest.param("ptptom", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["pctom", "ptptom"])
 def test_a_mode_aware_plan_is_planned_again_for_the_identified_payload(
     params: RobotParams, model: ReducedModel, kind: str
 ) -> None:

@@ -152,6 +152,7 @@ def _save_claiming(
             z.writestr(f"{k}.npy", buf.getvalue())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=[c["name"] for c in CASES])
 def test_bad_input(case: dict[str, Any], good: dict[str, Path], tmp_path: Path) -> None:
     _make(case["make"], tmp_path, good)

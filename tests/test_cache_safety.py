@@ -159,6 +159,7 @@ def test_a_library_without_its_checksum_is_not_loaded(tmp_path: Path) -> None:
     assert "cut short or replaced" in (verify(lib) or "")
 
 
+@pytest.mark.slow
 def test_a_damaged_plan_is_planned_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from flexsim.params import load_params
     from flexsim.planners.cases import cached_plan

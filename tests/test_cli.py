@@ -197,6 +197,7 @@ def test_simulate_bad_input(tmp_path: Path) -> None:
     assert not (tmp_path / "r.npz").exists()
 
 
+@pytest.mark.slow
 def test_simulate_adaptive_writes_the_adaptation_record(tmp_path: Path) -> None:
     traj = tmp_path / "p.npz"
     res = _cli("plan", "pctom", "--grid", "50", "--out", str(traj))

@@ -176,6 +176,7 @@ def test_experiment_json_has_lists_not_strings(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_spawn_and_connect_fail_at_once(tmp_path: Path) -> None:
     poly = tmp_path / "poly.npz"
     assert _cli("plan", "poly", "--out", str(poly)).returncode == 0
@@ -201,6 +202,7 @@ def test_spawn_and_connect_fail_at_once(tmp_path: Path) -> None:
     assert res.returncode == 2 and "no rerun viewer at" in res.stderr and not out.exists()
 
 
+@pytest.mark.slow
 def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -86,7 +86,7 @@ def test_every_row_of_a_stage_depends_on_that_stage_only(model):
     assert np.all(pts.col // width == stage_pt[pts.row // nu_pt])
 
 
-@pytest.mark.parametrize("kind", ["pctom", "ptptom"])
+@pytest.mark.parametrize("kind", ["pctom", pytest.param("ptptom", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("elastic", [True, False])
 def test_fatrop_and_ipopt_reach_the_same_plan(model, kind, elastic):
     """Same optimum (t_e within 1e-5 relative) and the same dense-sample check."""
@@ -111,6 +111,7 @@ def test_a_failed_fatrop_solve_is_solved_with_ipopt_and_says_so(model):
     assert res.t_e == pytest.approx(ref.t_e, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_a_shaped_plan_is_solved_with_ipopt_and_says_why(model):
     shaper = make_shaper("zv", [6.0], 0.0)
     res = plan_case(

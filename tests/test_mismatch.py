@@ -42,6 +42,7 @@ def test_table_has_one_row_per_sample_and_case(pool_table: Path) -> None:
     assert float(rows[0]["t_e"]) > float(rows[1]["t_e"])
 
 
+@pytest.mark.slow
 def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Path) -> None:
     from distributed import LocalCluster
 

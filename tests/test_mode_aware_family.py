@@ -39,6 +39,7 @@ def _limits(traj: Trajectory) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float) for k, v in traj.meta["limits"].items()}
 
 
+@pytest.mark.slow
 def test_the_family_holds_the_rules_plans_at_its_payloads(
     model: ReducedModel, nominal: Trajectory, family: ModeAwareFamily
 ) -> None:
@@ -51,6 +52,7 @@ def test_the_family_holds_the_rules_plans_at_its_payloads(
     assert all(b < a for a, b in itertools.pairwise(f))
 
 
+@pytest.mark.slow
 def test_at_a_member_the_plan_is_that_members(model: ReducedModel, family: ModeAwareFamily) -> None:
     here = model.with_payload(2.0)
     got = family.plan_for(here)
@@ -64,6 +66,7 @@ def test_at_a_member_the_plan_is_that_members(model: ReducedModel, family: ModeA
     assert got.trajectory.meta["shaper"]["frequency_error"] == pytest.approx(own, abs=6e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mass", [1.4, 3.7])
 def test_between_members_every_bound_holds_near_the_solved_plan(
     model: ReducedModel, nominal: Trajectory, family: ModeAwareFamily, mass: float
@@ -97,6 +100,7 @@ def test_between_members_every_bound_holds_near_the_solved_plan(
     assert traj.meta["shaper"]["frequency_error"] < 0.05  # within the rule's band
 
 
+@pytest.mark.slow
 def test_the_adaptive_run_plans_from_the_family(
     model: ReducedModel, nominal: Trajectory, family: ModeAwareFamily
 ) -> None:

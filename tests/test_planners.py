@@ -314,6 +314,7 @@ def test_a_new_motion_compiles_nothing(
     assert keys[-1] != keys[0]
 
 
+@pytest.mark.slow
 def test_a_line_as_input_gives_the_plan_of_the_line_compiled_in(model: ReducedModel) -> None:
     """The line's end points as parameters of the rows (a new motion compiles nothing) give
     the same plan as the rows with the line compiled into them (CasADi's VM for both)."""
@@ -369,6 +370,7 @@ def test_bad_options() -> None:
 
 
 # At the default N = 200 the four solves take 1-3 s each, so they run in the fast set
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["pctom", "ptptom"])
 @pytest.mark.parametrize("elastic", [True, False])
 def test_default_grid(

@@ -128,6 +128,7 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[Context, dict[str, 
     return ctx, rep.reproduce(ctx)
 
 
+@pytest.mark.slow
 def test_quick_reproduce_writes_everything(quick: tuple[Context, dict[str, Any]]) -> None:
     ctx, summary = quick
     on_disk = json.loads((ctx.out / "summary.json").read_text())
@@ -163,6 +164,7 @@ def test_quick_reproduce_writes_everything(quick: tuple[Context, dict[str, Any]]
     assert summary["grid"] == 50
 
 
+@pytest.mark.slow
 def test_figures_from_the_runs(quick: tuple[Context, dict[str, Any]]) -> None:
     """fig16 and fig17 summaries are the PCTOM runs' own numbers (not recomputed elsewhere)."""
     ctx, summary = quick
@@ -178,6 +180,7 @@ def test_figures_from_the_runs(quick: tuple[Context, dict[str, Any]]) -> None:
         )
 
 
+@pytest.mark.slow
 def test_interrupted_reproduce_leaves_complete_files_and_completes(
     quick: tuple[Context, dict[str, Any]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -204,6 +207,7 @@ def test_interrupted_reproduce_leaves_complete_files_and_completes(
     assert (tmp_path / "fig10_pctom_acc_elastic" / "fig10_pctom_acc_elastic.pdf").exists()
 
 
+@pytest.mark.slow
 def test_a_write_failure_removes_what_reproduce_wrote(
     quick: tuple[Context, dict[str, Any]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -263,6 +267,7 @@ def _layout(ctx: Context, mod: str) -> list[dict[str, Any]]:
     return json.loads((ctx.out / mod / "summary.json").read_text())["layout"]
 
 
+@pytest.mark.slow
 def test_figure_pairs_share_y_limits_and_name_every_curve(
     quick: tuple[Context, dict[str, Any]],
 ) -> None:
@@ -290,6 +295,7 @@ def test_figure_pairs_share_y_limits_and_name_every_curve(
     assert "sim (reduced model)" in _layout(ctx, "fig05_model_verification")[0]["legend"]
 
 
+@pytest.mark.slow
 def test_figure_labels_and_peaks(quick: tuple[Context, dict[str, Any]]) -> None:
     """The accelerations name their sensor (2a1, 3a2), the torque summaries' peak ratios are the
     runs' peaks over the bounds, the corner panel names its stress."""
@@ -310,6 +316,7 @@ def test_figure_labels_and_peaks(quick: tuple[Context, dict[str, Any]]) -> None:
     assert corner["ylabel"].startswith("$\\sigma_{corner}$")
 
 
+@pytest.mark.slow
 def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) -> None:
     """The with / without pair of a kind in one recording (each run labelled by its case, with
     its own desired signals), the mode-aware case with its pair in another; every figure of
@@ -352,6 +359,7 @@ def test_one_recording_per_compared_pair(quick: tuple[Context, dict[str, Any]]) 
         )
 
 
+@pytest.mark.slow
 def test_every_figure_has_a_title_labels_and_legend_and_no_text_off_its_canvas(
     quick: tuple[Context, dict[str, Any]],
 ) -> None:

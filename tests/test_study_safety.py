@@ -129,6 +129,7 @@ def _die_on_sample(task: mismatch.SampleTask, trajectories: object) -> list[dict
     return _run_sample(task, trajectories)  # type: ignore[arg-type]
 
 
+@pytest.mark.slow
 def test_a_dead_worker_fails_its_sample_and_the_study_goes_on(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -336,6 +337,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
 def test_ctrl_c_is_one_line_and_workers_die_with_a_killed_parent(tmp_path: Path) -> None:
     import sys

@@ -68,6 +68,7 @@ def pool_table(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return run_workspace(CONFIG, tmp_path_factory.mktemp("pool"), workers=2)
 
 
+@pytest.mark.slow
 def test_six_rows_per_motion_each_with_its_run(pool_table: Path) -> None:
     rows = read_rows(pool_table, list(COLUMNS))
     keys = [(r["motion"], r["problem"], r["case"]) for r in rows]
@@ -85,6 +86,7 @@ def test_six_rows_per_motion_each_with_its_run(pool_table: Path) -> None:
             assert by[m, p, "none"] < by[m, p, "elastic"] < by[m, p, "mode_aware"]
 
 
+@pytest.mark.slow
 def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Path) -> None:
     from distributed import LocalCluster
 
@@ -97,6 +99,7 @@ def test_same_table_inline_and_on_a_dask_cluster(pool_table: Path, tmp_path: Pat
     assert on_dask.read_bytes() == pool_table.read_bytes()
 
 
+@pytest.mark.slow
 def test_resume_runs_only_the_missing_motions(pool_table: Path, tmp_path: Path) -> None:
     folder = tmp_path / "resume"
     folder.mkdir()
@@ -112,6 +115,7 @@ def test_resume_runs_only_the_missing_motions(pool_table: Path, tmp_path: Path) 
         run_workspace(WorkspaceConfig(motions=3, seed=5, grid=30), folder, workers=1)
 
 
+@pytest.mark.slow
 def test_summary_answers_in_numbers(pool_table: Path) -> None:
     summary = report(CONFIG, pool_table.parent)
     assert [m["id"] for m in summary["motions"]] == [0, 1]
