@@ -9,8 +9,6 @@ _EXPORTS = {
     "pareto": "pareto",
     "run_experiment": "registry",
     "EXPERIMENTS": "registry",
-    "mode_aware_options": "mode_aware",
-    "MODE_AWARE_CASES": "mode_aware",
     "StudyConfig": "mismatch",
     "run_study": "mismatch",
 }

@@ -536,4 +536,5 @@ def _pareto(ctx: Context, folder: Path) -> dict[str, Any]:
     ctx.write_summary(folder, summary)
     atomic_write_text(folder / "summary.md", _markdown(summary))
     ctx.say(f"wrote {folder / 'summary.md'} ({summary['wall_s']:.0f} s, {len(points)} points)")
-    return json.loads(json.dumps(summary, default=str))
+    out: dict[str, Any] = json.loads(json.dumps(summary, default=str))
+    return out

@@ -413,4 +413,5 @@ def _reproduce(ctx: Context) -> dict[str, Any]:
     ctx.write_summary(ctx.out, summary)
     atomic_write_text(ctx.out / "summary.md", _markdown(summary))
     ctx.say(f"wrote {ctx.out / 'summary.md'} and summary.json ({summary['wall_s']:.0f} s)")
-    return json.loads(json.dumps(summary, default=str))
+    out: dict[str, Any] = json.loads(json.dumps(summary, default=str))
+    return out

@@ -13,12 +13,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from math import factorial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from flexsim.errors import InputError
+
+if TYPE_CHECKING:
+    from flexsim.kinematics import Kinematics
+    from flexsim.path import Path
 
 __all__ = ["CHAIN_VARIABLES", "ChainSpline", "PlanChain", "chain_matrices"]
 
@@ -147,7 +151,7 @@ class PlanChain:
         return self.t0 + self.spline.knots
 
     def flat_output(
-        self, t: ArrayLike, kinematics: Any = None, *, side: str = "right"
+        self, t: ArrayLike, kinematics: Kinematics | None = None, *, side: str = "right"
     ) -> FloatArray:
         """z = q_A and its derivatives 1..4 at trajectory times t inside the chain, (5, n, 3);
         a sigma chain needs the robot's ``kinematics`` (:class:`flexsim.kinematics.Kinematics`)."""
@@ -156,7 +160,7 @@ class PlanChain:
             return x
         return np.asarray(self.path(kinematics).joint_derivatives(x[:, :, 0]))
 
-    def path(self, kinematics: Any) -> Any:
+    def path(self, kinematics: Kinematics | None) -> Path:
         """A sigma chain's line as a :class:`flexsim.path.Path` of ``kinematics`` (built once
         per kinematics: building one compiles its chain rule)."""
         if kinematics is None:

@@ -32,7 +32,7 @@ import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -55,6 +55,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+_T = TypeVar("_T")
 
 #: velocity scale [rad/s] of the tanh that smooths Coulomb friction (keeps Q_F differentiable)
 COULOMB_SMOOTHING = 1e-2
@@ -271,10 +272,11 @@ class ReducedModel:
         other.__dict__["kinematics"] = self.kinematics
         return other
 
-    def _parametric(self, name: str, build: Callable[[], Any]) -> Any:
+    def _parametric(self, name: str, build: Callable[[], _T]) -> _T:
         if name not in self._shared:
             self._shared[name] = build()
-        return self._shared[name]
+        value: _T = self._shared[name]
+        return value
 
     def _compiled(self, name: str, build: Callable[[], ca.Function]) -> MappedEvaluator:
         """The payload-parametric function ``name`` (what ``build`` returns) compiled to C,

@@ -110,7 +110,8 @@ class SensorNoise:
             "gyro2": self.gyro,
         }
         std = np.concatenate([np.full(n_f, kind[f]) for f, n_f in SAMPLE.fields])
-        return np.random.default_rng(self.seed).standard_normal((n, N_SAMPLE)) * std
+        out: FloatArray = np.random.default_rng(self.seed).standard_normal((n, N_SAMPLE)) * std
+        return out
 
 
 @dataclass(frozen=True)

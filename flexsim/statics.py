@@ -68,7 +68,7 @@ def static_residual(
         r += ext
     if qfrc is not None:
         r += qfrc
-    return r
+    return np.asarray(r, dtype=float)
 
 
 def tangent_stiffness(
@@ -142,4 +142,4 @@ def eigenfrequencies(K: ArrayLike, M: ArrayLike, n: int | None = None) -> FloatA
     Ka = np.asarray(K, dtype=float)
     w2 = scipy.linalg.eigh(0.5 * (Ka + Ka.T), np.asarray(M, dtype=float), eigvals_only=True)
     f = np.sqrt(np.clip(w2, 0.0, None)) / (2 * np.pi)
-    return f[:n] if n is not None else f
+    return np.asarray(f[:n] if n is not None else f, dtype=float)

@@ -20,7 +20,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +30,9 @@ from flexsim.chain import ChainSpline, PlanChain
 from flexsim.errors import InputError
 from flexsim.files import read_npz
 from flexsim.reduced import ReducedModel
+
+if TYPE_CHECKING:
+    from flexsim.kinematics import Kinematics
 
 __all__ = [
     "MAX_SAMPLES",
@@ -153,7 +156,7 @@ class Trajectory:
         self,
         t: ArrayLike,
         *,
-        kinematics: Any = None,
+        kinematics: Kinematics | None = None,
         side: str = "right",
         rest_tol: float = 1e-6,
     ) -> FloatArray:
@@ -208,7 +211,7 @@ class Trajectory:
         out[:, inside] = sub
         return out
 
-    def check_chain(self, kinematics: Any = None, *, tol: float = 1e-8) -> None:
+    def check_chain(self, kinematics: Kinematics | None = None, *, tol: float = 1e-8) -> None:
         """Raise :class:`TrajectoryFileError` when the chain does not give the stored samples
         (a file edited by hand, or a PCTOM chain read with another robot's ``kinematics``)."""
         c = self.chain

@@ -96,7 +96,8 @@ def _draw_point(rng: np.random.Generator, region: Region, shoulder: FloatArray) 
     rho = math.sqrt(rng.uniform(r0**2, r1**2))  # uniform in area
     phi = math.radians(rng.uniform(*region.azimuth_deg))
     z = rng.uniform(*region.height)
-    return shoulder + np.array([rho * math.cos(phi), rho * math.sin(phi), z])
+    offset = np.array([rho * math.cos(phi), rho * math.sin(phi), z])
+    return np.asarray(shoulder + offset, dtype=float)
 
 
 def _keeps_rules(a: FloatArray, b: FloatArray, kin: Kinematics, region: Region) -> bool:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,9 @@ from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
+
+if TYPE_CHECKING:
+    from flexsim.kinematics import Kinematics
 
 __all__ = ["Retimed", "chain_trajectory", "check_retimable", "retime", "retimed_trajectory"]
 
@@ -64,7 +67,7 @@ def _scales(lam: float) -> FloatArray:
 class _RetimedChain:
     """A plan chain re-timed by lambda as a flat-output source (:func:`sample_trajectory`)."""
 
-    def __init__(self, chain: PlanChain, lam: float, kinematics: Any) -> None:
+    def __init__(self, chain: PlanChain, lam: float, kinematics: Kinematics) -> None:
         s = chain.spline
         nodes = s.nodes * _scales(lam)[:4, None]
         spline = ChainSpline(s.T * lam, nodes, s.u * lam**-4)

@@ -65,11 +65,11 @@ class StageIndex:
         return self.N * (self.nx + self.nu) + self.nx
 
     def offset(self, k: IntArray | int) -> IntArray:
-        return np.asarray(k) * (self.nx + self.nu)
+        return np.asarray(k, dtype=np.int64) * (self.nx + self.nu)
 
     def iS(self, k: IntArray | int, j: IntArray | int, i: IntArray | int) -> IntArray:
         """Position of S_k[j d + i] in z."""
-        return self.offset(k) + np.asarray(j) * self.d + i
+        return np.asarray(self.offset(k) + np.asarray(j) * self.d + i, dtype=np.int64)
 
     def iT(self, k: IntArray | int) -> IntArray:
         """Position of T_k in z."""
@@ -77,11 +77,11 @@ class StageIndex:
 
     def iP(self, k: IntArray | int, i: IntArray | int) -> IntArray:
         """Position of P_k[i] (the control of interval k - 1) in z."""
-        return self.offset(k) + 4 * self.d + 1 + np.asarray(i)
+        return np.asarray(self.offset(k) + 4 * self.d + 1 + np.asarray(i), dtype=np.int64)
 
     def iV(self, k: IntArray | int, i: IntArray | int) -> IntArray:
         """Position of V_k[i] in z."""
-        return self.offset(k) + self.nx + np.asarray(i)
+        return np.asarray(self.offset(k) + self.nx + np.asarray(i), dtype=np.int64)
 
 
 @dataclass(frozen=True)

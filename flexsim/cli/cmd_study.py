@@ -145,9 +145,10 @@ def _security(args: argparse.Namespace) -> object | None:
     from flexsim._exports import require
 
     security = require("distributed", "dask", "a TLS Dask cluster").Security
-    return security(
+    out: object = security(
         tls_ca_file=str(args.tls_ca_file),
         tls_client_cert=str(args.tls_cert),
         tls_client_key=str(args.tls_key),
         require_encryption=True,
     )
+    return out
