@@ -33,7 +33,7 @@ Their insensitivity (the band, as a fraction of f, over which the undamped resid
 <= 5 %): ZV +-3 %, ZVD +-14 %, EI +-20 %, ZVDD +-24 %, EI2 +-36 %, EI3 +-48 %
 (:func:`insensitivity`).
 
-:func:`residual_vibration` is the classical percentage residual: the amplitude a shaped step
+:func:`residual_ratio` is the classical percentage residual: the amplitude a shaped step
 leaves in the mode over the amplitude the unshaped step leaves. :class:`ShapedChain` shapes any
 chain evaluator (the planners' splines, a sampled trajectory's flat output).
 """
@@ -56,7 +56,7 @@ __all__ = [
     "Shaper",
     "insensitivity",
     "make_shaper",
-    "residual_vibration",
+    "residual_ratio",
     "si_amplitudes",
 ]
 
@@ -270,7 +270,7 @@ def insensitivity(
     frac = np.linspace(0.0, 0.9, 901)
     ok = np.ones_like(frac, dtype=bool)
     for sign in (1.0, -1.0):
-        res = residual_vibration(shaper, frequency_hz * (1 + sign * frac), zeta)
+        res = residual_ratio(shaper, frequency_hz * (1 + sign * frac), zeta)
         ok &= res <= tolerance * (1 + 1e-9)  # EI's residual at its frequency is the tolerance
     bad = np.flatnonzero(~ok)
     return float(frac[bad[0] - 1]) if bad.size and bad[0] > 0 else (0.0 if bad.size else 0.9)
@@ -328,7 +328,7 @@ def make_shaper(
     return out
 
 
-def residual_vibration(shaper: Shaper, frequency_hz: ArrayLike, zeta: float = 0.0) -> FloatArray:
+def residual_ratio(shaper: Shaper, frequency_hz: ArrayLike, zeta: float = 0.0) -> FloatArray:
     """Residual vibration of a mode (frequency_hz, zeta) after the shaper's impulses, relative to
     a single unit impulse, each read just after its last impulse (Singer & Seering's V):
     exp(-zeta w tau_n) |sum A_i exp((zeta w + i w_d) tau_i)|."""

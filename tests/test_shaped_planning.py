@@ -16,7 +16,7 @@ from flexsim.planners.ptptom import plan_ptptom
 from flexsim.planners.results import PlanResult
 from flexsim.planners.ruckig_baseline import ruckig_trajectory
 from flexsim.reduced import ReducedModel
-from flexsim.shaping import ShapedChain, Shaper, make_shaper, residual_vibration
+from flexsim.shaping import ShapedChain, Shaper, make_shaper, residual_ratio
 
 N_FAST = 50
 SHAPER = make_shaper("zvd", 13.95, 0.077)
@@ -52,7 +52,7 @@ def test_shaped_plan_keeps_every_bound_on_what_the_robot_receives(
     # the received trajectory is the realised shaper applied to the planned chain
     assert res.unshaped is not None
     used = Shaper(np.asarray(meta["amplitudes"]), np.asarray(meta["delays_s"]))
-    assert residual_vibration(used, 13.95, 0.077)[0] < 0.01
+    assert residual_ratio(used, 13.95, 0.077)[0] < 0.01
     chain = ShapedChain(res.unshaped.derivatives, res.unshaped.T, used)
     assert chain.duration == pytest.approx(res.t_e, rel=1e-12)
     t = np.linspace(0.0, res.t_e, 997)

@@ -7,7 +7,7 @@ import pytest
 import scipy.signal
 
 from flexsim.chain import ChainSpline
-from flexsim.shaping import ShapedChain, Shaper, insensitivity, make_shaper, residual_vibration
+from flexsim.shaping import ShapedChain, Shaper, insensitivity, make_shaper, residual_ratio
 
 
 def _residual_amplitude(f_hz: float, zeta: float, shaper: Shaper, *, t_move: float) -> float:
@@ -39,7 +39,7 @@ def _residual_amplitude(f_hz: float, zeta: float, shaper: Shaper, *, t_move: flo
 @pytest.mark.parametrize("zeta", [0.0, 0.08])
 def test_shaped_step_leaves_no_vibration(kind: str, zeta: float) -> None:
     # a step (a ramp much shorter than the period) through the shaper: ZV and ZVD leave no
-    # residual vibration at the design frequency; EI leaves what residual_vibration says (5 %
+    # residual vibration at the design frequency; EI leaves what residual_ratio says (5 %
     # undamped). Each amplitude is read just after its input ends (the classical definition:
     # the shaper gets no credit for the decay during its delay).
     f = 10.0
@@ -48,7 +48,7 @@ def test_shaped_step_leaves_no_vibration(kind: str, zeta: float) -> None:
     unshaped = _residual_amplitude(f, zeta, Shaper(np.ones(1), np.zeros(1)), t_move=t_move)
     assert unshaped > 0.9  # a step excites the oscillator fully
     ratio = _residual_amplitude(f, zeta, shaper, t_move=t_move) / unshaped
-    expected = residual_vibration(shaper, f, zeta)[0]
+    expected = residual_ratio(shaper, f, zeta)[0]
     if kind == "ei":
         assert ratio == pytest.approx(expected, abs=2e-3)
         assert expected == pytest.approx(0.05, abs=0.015)
@@ -60,17 +60,15 @@ def test_residual_vibration_formula() -> None:
     zv = make_shaper("zv", 10.0)
     zvd = make_shaper("zvd", 10.0)
     ei = make_shaper("ei", 10.0)
-    np.testing.assert_allclose(residual_vibration(zv, 10.0), 0.0, atol=1e-12)
-    np.testing.assert_allclose(residual_vibration(zvd, 10.0), 0.0, atol=1e-12)
-    assert residual_vibration(ei, 10.0)[0] == pytest.approx(0.05, abs=1e-12)
+    np.testing.assert_allclose(residual_ratio(zv, 10.0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(residual_ratio(zvd, 10.0), 0.0, atol=1e-12)
+    assert residual_ratio(ei, 10.0)[0] == pytest.approx(0.05, abs=1e-12)
     # insensitivity: 10 % off the design frequency, ZV leaves ~16 %, ZVD ~2.4 %, EI < 5 %
-    assert residual_vibration(zv, 11.0)[0] == pytest.approx(
-        np.abs(np.cos(np.pi / 2 * 1.1)), rel=1e-9
-    )
-    assert residual_vibration(zvd, 11.0)[0] == pytest.approx(np.cos(np.pi / 2 * 1.1) ** 2, rel=1e-9)
-    assert residual_vibration(ei, 11.0)[0] < 0.05
+    assert residual_ratio(zv, 11.0)[0] == pytest.approx(np.abs(np.cos(np.pi / 2 * 1.1)), rel=1e-9)
+    assert residual_ratio(zvd, 11.0)[0] == pytest.approx(np.cos(np.pi / 2 * 1.1) ** 2, rel=1e-9)
+    assert residual_ratio(ei, 11.0)[0] < 0.05
     # damped: the damped shapers cancel the damped mode
-    assert residual_vibration(make_shaper("zvd", 14.0, 0.08), 14.0, 0.08)[0] < 1e-12
+    assert residual_ratio(make_shaper("zvd", 14.0, 0.08), 14.0, 0.08)[0] < 1e-12
 
 
 def test_shaper_algebra_and_errors() -> None:
@@ -101,7 +99,7 @@ def test_quantized_shaper_keeps_its_structure() -> None:
     assert shifts.tolist() == [0, 12, 24]
     np.testing.assert_allclose(q.delays, shifts * 3e-3)
     # the quantized shaper cancels its mode at the frequency the rounded period implies
-    assert residual_vibration(q, q.modes[0][1], 0.077)[0] < 1e-12
+    assert residual_ratio(q, q.modes[0][1], 0.077)[0] < 1e-12
     assert s.frequency_error(q) == pytest.approx(abs(q.modes[0][1] / 13.95 - 1.0))
 
 
@@ -166,12 +164,12 @@ def test_robust_shapers_closed_forms() -> None:
         assert 2 * insensitivity(s, f) == pytest.approx(width, abs=0.01), kind
         band = np.linspace(1 - insensitivity(s, f), 1 + insensitivity(s, f), 401) * f
         if kind != "zvdd":  # the humps reach the tolerance exactly
-            assert np.max(residual_vibration(s, band)) == pytest.approx(V, rel=1e-3)
+            assert np.max(residual_ratio(s, band)) == pytest.approx(V, rel=1e-3)
     # a shaped step on the oscillator leaves what the formula says (EI2 at 1.2 f)
     s = make_shaper("ei2", f, 0.05)
     unshaped = _residual_amplitude(12.0, 0.05, Shaper(np.ones(1), np.zeros(1)), t_move=1e-3)
     ratio = _residual_amplitude(12.0, 0.05, s, t_move=1e-3) / unshaped
-    assert ratio == pytest.approx(residual_vibration(s, 12.0, 0.05)[0], abs=2e-3)
+    assert ratio == pytest.approx(residual_ratio(s, 12.0, 0.05)[0], abs=2e-3)
 
 
 @pytest.mark.parametrize("band", [0.1, 0.25, 0.4])
@@ -182,7 +180,7 @@ def test_si_shaper_keeps_the_band_at_the_least_duration(band: float) -> None:
     f, zeta = 9.0, 0.06
     s = make_shaper("si", f, zeta, band=band)
     grid = f * np.linspace(1 - band, 1 + band, 401)
-    assert np.max(residual_vibration(s, grid, zeta)) <= 0.05
+    assert np.max(residual_ratio(s, grid, zeta)) <= 0.05
     covering = [
         k
         for k in ("zvd", "ei", "zvdd", "ei2", "ei3")
