@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from flexsim.errors import InputError
 from flexsim.params import RobotParams
 from flexsim.runlog import RunLog
+from flexsim.stress import bending_stress
 
 __all__ = [
     "RESIDUAL_BAND_EDGE",
@@ -141,7 +142,7 @@ def max_abs(x: FloatArray, run: RunLog) -> FloatArray:
 
 def sigma_b_est(run: RunLog, params: RobotParams) -> FloatArray:
     """(n, 3) bending stress of eq. (34) from the accelerometer-based Q_A of eq. (20) [Pa]."""
-    return np.asarray(run["Q_A_est"] / params.tube.section_modulus)
+    return bending_stress(run["Q_A_est"], params.tube)
 
 
 def sigma_b_combined(run: RunLog, params: RobotParams) -> FloatArray:
@@ -152,7 +153,7 @@ def sigma_b_combined(run: RunLog, params: RobotParams) -> FloatArray:
     if n == 0:
         return np.zeros((len(run.t), 0))
     both = np.abs(m_in[:, [0, n]]) + np.abs(m_out[:, [0, n]])
-    return np.asarray(both / params.tube.section_modulus)
+    return bending_stress(both, params.tube)
 
 
 def case_metrics(run: RunLog, params: RobotParams) -> dict[str, Any]:

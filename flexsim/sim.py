@@ -54,6 +54,7 @@ from flexsim.mjcf import (
 from flexsim.reduced import ReducedModel
 from flexsim.runlog import RunLog
 from flexsim.statics import solve_equilibrium
+from flexsim.stress import bending_stress
 from flexsim.trajectory import Trajectory, TrajectoryFileError
 
 __all__ = [
@@ -274,8 +275,8 @@ class MjcfPlant:
         b2y, b2z = r.beam_dofs(1, "bend_y"), r.beam_dofs(1, "bend_z")
         out["bending_moment"] = P[:, np.concatenate([b1y, b2y])].copy()
         out["bending_moment_out"] = P[:, np.concatenate([b1z, b2z])].copy()
-        W = r.params.tube.section_modulus
-        out["sigma_b"] = np.stack([P[:, b1z[0]], P[:, b1y[0]], P[:, b2y[0]]], axis=1) / W
+        roots = np.stack([P[:, b1z[0]], P[:, b1y[0]], P[:, b2y[0]]], axis=1)
+        out["sigma_b"] = bending_stress(roots, r.params.tube)
         if self._qpos is not None:
             out["qpos"] = self._qpos.copy()
         return out
@@ -435,7 +436,7 @@ class ReducedPlant:
         out["q_A"] = X[:, 6:9].copy()
         _, out["tcp"] = m.kinematics.fk(X[:, 6:9])
         out["Q_A_true"] = np.asarray(m.functions["Q_A_state"].map(len(X))(X.T)).T
-        out["sigma_b"] = out["Q_A_true"] / m.params.tube.section_modulus  # eq. (34)
+        out["sigma_b"] = bending_stress(out["Q_A_true"], m.params.tube)
         out["bending_moment"] = np.zeros((len(X), 0))
         out["bending_moment_out"] = np.zeros((len(X), 0))
         return out

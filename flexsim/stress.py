@@ -35,13 +35,20 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from flexsim.errors import InputError
 from flexsim.kinematics import Kinematics
 from flexsim.params import RobotParams, Tube
 from flexsim.symbolic import time_derivatives
 
-__all__ = ["corner_rows", "section_moments", "thin_wall_section_modulus"]
+__all__ = ["bending_stress", "corner_rows", "section_moments", "thin_wall_section_modulus"]
+
+
+def bending_stress(moment: ArrayLike, tube: Tube) -> NDArray[np.float64]:
+    """sigma_b = M / W (eq. 34): the bending stress of ``tube`` under the moment(s) ``moment``
+    [N m] (any shape), in Pa."""
+    return np.asarray(np.asarray(moment, dtype=float) / tube.section_modulus)
 
 
 def thin_wall_section_modulus(tube: Tube, wall_tolerance: float) -> float:

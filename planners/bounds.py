@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from flexsim.errors import InputError
 from flexsim.option_rules import check_options
@@ -25,6 +25,7 @@ __all__ = [
     "bound_names",
     "corner_moment_bound",
     "dense_check",
+    "excess_pct",
     "minimal_polynomial_duration",
     "plan_limits",
 ]
@@ -73,6 +74,12 @@ def bound_names(options: PlannerOptions, limits: Mapping[str, FloatArray]) -> li
     return [n for n in BOUND_NAMES if n in names]
 
 
+def excess_pct(values: ArrayLike, bound: ArrayLike) -> float:
+    """The worst excess of |values| over ``bound`` (per column), in % of the bound (<= 0: the
+    values keep it): the one measure of a bound's excess the planners report."""
+    return float(100.0 * (np.max(np.abs(values) / np.asarray(bound)) - 1.0))
+
+
 def dense_check(
     model: ReducedModel,
     z: FloatArray,
@@ -96,8 +103,7 @@ def dense_check(
     out = {}
     for n in names:
         bound = limits_of(lim, [n]) if n in ROWS else np.asarray(lim[n])
-        ratio = np.max(np.abs(values[n]) / bound)
-        out[n] = float(100.0 * (ratio - 1.0))
+        out[n] = excess_pct(values[n], bound)
     return out
 
 

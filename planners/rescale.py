@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline, PlanChain
 from flexsim.errors import InputError
-from flexsim.planners.bounds import dense_check
+from flexsim.planners.bounds import dense_check, excess_pct
 from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
 from flexsim.reduced import ReducedModel
@@ -172,9 +172,7 @@ def retime(
         "dQ_A": trajectory.dQ_A,
     }
     if allowed_pct is None:
-        allowed_pct = {
-            n: 100.0 * (np.max(np.abs(own[n]) / limits[n]) - 1.0) for n in names if n in own
-        }
+        allowed_pct = {n: excess_pct(own[n], limits[n]) for n in names if n in own}
     allowed = {n: 1e-3 + max(0.0, allowed_pct.get(n, 0.0)) for n in names}
     for n in ELASTIC:
         if n in names:

@@ -19,6 +19,7 @@ import numpy as np
 
 from flexsim._exports import require
 from flexsim.path import Path
+from flexsim.planners.bounds import excess_pct
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, trajectory_from_samples
 
@@ -160,5 +161,5 @@ def _toppra(
         "Q_A": (Q_A, lim.Q_A),
         "dq_M": (dqa, lim.dq_M),
     }
-    viol = {k: float(100.0 * (np.max(np.abs(v) / b) - 1.0)) for k, (v, b) in checks.items()}
+    viol = {k: excess_pct(v, b) for k, (v, b) in checks.items()}
     return ToppraResult(t_e, t, qa, dqa, ddqa, viol)
