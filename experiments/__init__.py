@@ -5,8 +5,6 @@ from flexsim._exports import lazy_exports
 
 _EXPORTS = {
     "Context": "common",
-    "reproduce": "reproduce",
-    "pareto": "pareto",
     "run_experiment": "registry",
     "EXPERIMENTS": "registry",
     "StudyConfig": "mismatch",

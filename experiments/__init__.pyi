@@ -3,9 +3,7 @@
 from flexsim.experiments.common import Context as Context
 from flexsim.experiments.mismatch import StudyConfig as StudyConfig
 from flexsim.experiments.mismatch import run_study as run_study
-from flexsim.experiments.pareto import pareto as pareto
 from flexsim.experiments.registry import EXPERIMENTS as EXPERIMENTS
 from flexsim.experiments.registry import run_experiment as run_experiment
-from flexsim.experiments.reproduce import reproduce as reproduce
 
 __all__: list[str]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -68,8 +69,11 @@ def test_each_package_stub_lists_its_exports(package: str) -> None:
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_every_lazy_export_resolves(package: str) -> None:
+    """Each name is its module's, whatever was imported before: a name that is also a
+    submodule's would be the submodule once that is imported (the import system sets it)."""
     mod = importlib.import_module(package)
     for name, module in _exports(package).items():
+        assert importlib.util.find_spec(f"{package}.{name}") is None, (package, name)
         obj = getattr(mod, name)
         where = importlib.import_module(f"{package}.{module}")
         assert obj is getattr(where, name), (package, name)
