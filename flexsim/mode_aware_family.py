@@ -40,7 +40,7 @@ from flexsim.errors import InputError
 from flexsim.mode_aware import ModeAwareRule, mode_aware_options
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.cases import cached_plan
-from flexsim.planners.family import FAMILY_STEP
+from flexsim.planners.family import FAMILY_STEP, neighbours
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
 from flexsim.planners.rescale import Retimed, retime
 from flexsim.reduced import ReducedModel
@@ -178,14 +178,7 @@ class ModeAwareFamily:
 
     def neighbours(self, mass: float) -> tuple[int, int, float]:
         """(i, j, a): the plans around ``mass`` and the weight of j (clamped to the range)."""
-        m = self.payloads
-        if m.size == 1 or mass <= m[0]:
-            return 0, 0, 0.0
-        if mass >= m[-1]:
-            return m.size - 1, m.size - 1, 0.0
-        j = int(np.searchsorted(m, mass, side="right"))
-        a = (mass - m[j - 1]) / (m[j] - m[j - 1])
-        return (j - 1, j, float(a)) if a > 0 else (j - 1, j - 1, 0.0)
+        return neighbours(self.payloads, mass)
 
     def plan_for(
         self,

@@ -38,7 +38,7 @@ from flexsim.planners.rescale import Retimed, chain_trajectory, check_retimable,
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory
 
-__all__ = ["FAMILY_STEP", "PlanFamily", "check_family_motion", "motion_family"]
+__all__ = ["FAMILY_STEP", "PlanFamily", "check_family_motion", "motion_family", "neighbours"]
 
 FloatArray = NDArray[np.float64]
 
@@ -72,14 +72,7 @@ class PlanFamily:
 
     def neighbours(self, mass: float) -> tuple[int, int, float]:
         """(i, j, a): the plans around ``mass`` and the weight of j (clamped to the range)."""
-        m = self.payloads
-        if m.size == 1 or mass <= m[0]:
-            return 0, 0, 0.0
-        if mass >= m[-1]:
-            return m.size - 1, m.size - 1, 0.0
-        j = int(np.searchsorted(m, mass, side="right"))
-        a = (mass - m[j - 1]) / (m[j] - m[j - 1])
-        return (j - 1, j, float(a)) if a > 0 else (j - 1, j - 1, 0.0)
+        return neighbours(self.payloads, mass)
 
     def chain_for(self, mass: float) -> PlanChain:
         """The chain between the two plans around ``mass``, linear in the payload, in
@@ -131,6 +124,19 @@ class PlanFamily:
             elastic_margin=elastic_margin,
             allowed_pct=self.own_excess_pct(mass),
         )
+
+
+def neighbours(payloads: FloatArray, mass: float) -> tuple[int, int, float]:
+    """(i, j, a): the members of increasing ``payloads`` around ``mass`` and the weight of j
+    (a family's plan for ``mass`` is (1 - a) of plan i and a of plan j; clamped to the range)."""
+    m = payloads
+    if m.size == 1 or mass <= m[0]:
+        return 0, 0, 0.0
+    if mass >= m[-1]:
+        return m.size - 1, m.size - 1, 0.0
+    j = int(np.searchsorted(m, mass, side="right"))
+    a = (mass - m[j - 1]) / (m[j] - m[j - 1])
+    return (j - 1, j, float(a)) if a > 0 else (j - 1, j - 1, 0.0)
 
 
 def _powers(T: float) -> FloatArray:
