@@ -12,6 +12,7 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import importlib.util
 import json
 import logging
 import os
@@ -96,39 +97,63 @@ def source_closure(*modules: str, root: Path | None = None) -> list[Path]:
     """The source files of ``modules`` (dotted names in the ``flexsim`` namespace) and of every
     ``flexsim`` module they import, directly or through others: every import statement, those
     inside functions too, read from the source (nothing is imported), and each package's
-    ``__init__``. ``root`` is the folder holding the ``flexsim`` package (default: this one's).
+    ``__init__``. ``root`` is a folder holding a ``flexsim`` package laid out as the wheel lays it
+    out (``root/flexsim/planners/...``); by default each of flexsim's sub-packages is where the
+    import system finds it (in a checkout, ``planners/`` is ``flexsim.planners`` by the
+    ``[tool.setuptools.package-dir]`` mapping).
 
     A cache key made of these files cannot go stale: a change to any code the cached object
     could depend on changes it."""
-    base = Path(__file__).parent.parent if root is None else Path(root)
-    return sorted(path for path, _ in _closure(modules, base).values())
+    return sorted(path for path, _, _ in _closure(modules, root).values())
 
 
-def _closure(modules: Sequence[str], base: Path) -> dict[str, tuple[Path, str]]:
-    """Module name -> (its file, the code digest of its source) over the closure."""
-    seen: dict[str, tuple[Path, str]] = {}
+def _closure(modules: Sequence[str], root: Path | None) -> dict[str, tuple[Path, str, str]]:
+    """Module name -> (its file, the code digest of its source, its path in the package as the
+    wheel lays it out) over the closure."""
+    seen: dict[str, tuple[Path, str, str]] = {}
     todo = list(modules)
     while todo:
         name = todo.pop()
         if name in seen or not (name == "flexsim" or name.startswith("flexsim.")):
             continue
-        path = _module_file(base, name)
-        if path is None:
+        found = _module_file(root, name)
+        if found is None:
             continue
-        imports, code = _source_facts(path.read_text(), name, path.name == "__init__.py")
-        seen[name] = (path, code)
+        path, is_package = found
+        imports, code = _source_facts(path.read_text(), name, is_package)
         parts = name.split(".")
+        seen[name] = (path, code, "/".join(parts) + ("/__init__.py" if is_package else ".py"))
         todo += [".".join(parts[:k]) for k in range(1, len(parts))]  # the packages above
         todo += imports
     return seen
 
 
-def _module_file(base: Path, name: str) -> Path | None:
-    stem = base.joinpath(*name.split("."))
-    for cand in (stem.with_suffix(".py"), stem / "__init__.py"):
+def _module_file(root: Path | None, name: str) -> tuple[Path, bool] | None:
+    """(the source file of module ``name``, whether it is a package's ``__init__``)."""
+    parts = name.split(".")
+    if root is not None:
+        stem = root.joinpath(*parts)
+    else:
+        sub = _package_dir(".".join(parts[:2])) if len(parts) > 1 else None
+        stem = (
+            sub.joinpath(*parts[2:])
+            if sub is not None
+            else Path(__file__).parent.parent.joinpath(*parts)
+        )
+    for cand, is_package in ((stem.with_suffix(".py"), False), (stem / "__init__.py", True)):
         if cand.is_file():
-            return cand
+            return cand, is_package
     return None
+
+
+@functools.lru_cache(maxsize=64)
+def _package_dir(name: str) -> Path | None:
+    """The folder of package ``name`` (a direct sub-package of ``flexsim``) as the import system
+    finds it, without importing it; None for a module or a name that is not there."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(next(iter(spec.submodule_search_locations)))
 
 
 @functools.lru_cache(maxsize=1024)
@@ -175,13 +200,12 @@ def _imports_of(source: str, name: str, is_package: bool) -> tuple[str, ...]:
 
 def source_digest(*modules: str, root: Path | None = None) -> str:
     """SHA-256 of :func:`source_closure` of ``modules`` and the CasADi version: part of a cache
-    key. Each file counts by its path below the root and its code, the SHA-256 of its syntax tree
-    without docstrings (:func:`code_fingerprint`): editing a comment or a docstring recompiles
-    nothing."""
-    base = Path(__file__).parent.parent if root is None else Path(root)
+    key. Each file counts by its path in the package (``flexsim/planners/points.py``, the same in
+    a checkout and in the wheel) and its code, the SHA-256 of its syntax tree without docstrings
+    (:func:`code_fingerprint`): editing a comment or a docstring recompiles nothing."""
     h = hashlib.sha256(ca.CasadiMeta.version().encode())
-    for f, code in sorted(_closure(modules, base).values()):
-        h.update(f.relative_to(base).as_posix().encode())
+    for _, code, rel in sorted(_closure(modules, root).values(), key=lambda row: row[2]):
+        h.update(rel.encode())
         h.update(code.encode())
     return h.hexdigest()
 

@@ -13,6 +13,7 @@ an overridden parameter set is validated exactly like a file.
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -55,10 +56,10 @@ class ParameterError(InputError):
 
 
 def models_dir() -> Path:
-    """The folder of the shipped parameter files and the generated MJCF: ``flexsim/models`` in
-    the installed package (package data), the repository's top-level ``models/`` in a checkout
-    (``flexsim/models`` links to it)."""
-    return Path(__file__).parent / "models"
+    """The folder of the shipped parameter files and the generated MJCF, the package
+    ``flexsim.models``: ``flexsim/models`` in the wheel, the repository's top-level ``models/`` in
+    a checkout (mapped by ``[tool.setuptools.package-dir]``)."""
+    return Path(str(importlib.resources.files("flexsim.models")))
 
 
 DEFAULT_PARAMS_PATH = models_dir() / "elrob.toml"

@@ -4,29 +4,36 @@ copy of the package, changes the key; a module outside it does not, nor a commen
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
+import tomllib
 from pathlib import Path
 
 import pytest
 
-import flexsim
 from flexsim import codegen
 from flexsim.codegen import source_closure, source_digest
 
 POINT_ROWS = ("flexsim.planners.points", "flexsim.planners.problems")
 PLANS = ("flexsim.planners.cases",)
+PACKAGES = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["tool"][
+    "setuptools"
+]["packages"]
 
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A copy of the installed ``flexsim`` package (links followed) to edit."""
+    """A copy of the installed ``flexsim`` packages laid out as in the wheel
+    (``flexsim/planners/...``), wherever the import system finds each, to edit."""
     root = tmp_path_factory.mktemp("src")
-    shutil.copytree(
-        Path(flexsim.__file__).parent,
-        root / "flexsim",
-        symlinks=False,
-        ignore=shutil.ignore_patterns("__pycache__", "*.xml"),
-    )
+    for package in PACKAGES:
+        spec = importlib.util.find_spec(package)
+        assert spec is not None and spec.submodule_search_locations, package
+        src = Path(next(iter(spec.submodule_search_locations)))
+        dst = root.joinpath(*package.split("."))
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in src.glob("*.py"):
+            shutil.copy2(f, dst / f.name)
     return root
 
 
@@ -63,6 +70,16 @@ def test_closures_hold_what_the_cached_objects_are_built_from(tree: Path) -> Non
     ):
         assert f in plans, f
     assert not any(f.startswith("flexsim/experiments/") for f in plans)
+
+
+@pytest.mark.parametrize("modules", [POINT_ROWS, PLANS], ids=["point rows", "plans"])
+def test_the_key_is_the_same_in_every_layout(tree: Path, modules: tuple[str, ...]) -> None:
+    """The packages where the import system finds them (a checkout's planners/, ...) and laid
+    out as in the wheel give one key: a file counts by its path in the package."""
+    here, staged = source_closure(*modules), source_closure(*modules, root=tree)
+    assert len(here) == len(staged) > 10
+    assert sorted(f.read_bytes() for f in here) == sorted(f.read_bytes() for f in staged)
+    assert source_digest(*modules) == source_digest(*modules, root=tree)
 
 
 @pytest.mark.parametrize("modules", [POINT_ROWS, PLANS], ids=["point rows", "plans"])
