@@ -42,8 +42,9 @@ from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.params import load_params
 from flexsim.planners.cases import CASES, cached_plan, plan_case
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant
 from flexsim.reduced import build_reduced_model
-from flexsim.sim import MjcfPlant, SensorNoise, SimOptions, simulate
+from flexsim.sim import SensorNoise, SimOptions, simulate
 
 TIMES = ("identify_s", "replan_s", "rearm_s", "references_s", "total_s")
 
@@ -134,7 +135,7 @@ def main(
                 row.update(
                     optimal_replan_s=time.perf_counter() - t0,
                     optimal_t_e=res.t_e,
-                    optimal_iterations=res.iterations,
+                    optimal_iterations=res.info.iterations,
                 )
             runs.append(row)
     codegen.compile_seconds = real  # type: ignore[assignment]

@@ -23,8 +23,9 @@ from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.params import load_params
 from flexsim.path import Path
 from flexsim.planners.polynomial import polynomial_trajectory
+from flexsim.plants import MjcfPlant, ReducedPlant
 from flexsim.reduced import build_reduced_model
-from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 
 
 def _median(metas: list[dict[str, float]], key: str) -> float:

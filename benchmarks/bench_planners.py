@@ -109,9 +109,9 @@ def main(grids: list[int]) -> list[dict[str, object]]:
                         )
                         row = {
                             "t_e": res.t_e,
-                            "iterations": res.iterations,
-                            "build_s": res.build_s,
-                            "solve_s": res.solve_s,
+                            "iterations": res.info.iterations,
+                            "build_s": res.info.build_s,
+                            "solve_s": res.info.solve_s,
                         }
                     except PlanningError as e:
                         row = {"error": str(e)}

@@ -48,9 +48,9 @@ def main(repeats: int) -> dict[str, object]:
                 rows[name].append(
                     {
                         "wall_s": time.perf_counter() - t0,
-                        "build_s": res.build_s,
-                        "solve_s": res.solve_s,
-                        "iterations": res.iterations,
+                        "build_s": res.info.build_s,
+                        "solve_s": res.info.solve_s,
+                        "iterations": res.info.iterations,
                         "t_e": res.t_e,
                     }
                 )
@@ -63,9 +63,9 @@ def main(repeats: int) -> dict[str, object]:
             rows["mode-aware warm"].append(
                 {
                     "wall_s": wall,
-                    "build_s": res.build_s,
-                    "solve_s": res.solve_s,
-                    "iterations": res.iterations,
+                    "build_s": res.info.build_s,
+                    "solve_s": res.info.solve_s,
+                    "iterations": res.info.iterations,
                     "t_e": res.t_e,
                 }
             )

@@ -55,8 +55,8 @@ def main() -> None:
         fallback = [r.trajectory.meta["solver_fallback"] for r in runs["fatrop"]]
         row = {
             solver: {
-                "solve_s": statistics.median(r.solve_s for r in rs),
-                "iterations": statistics.median(r.iterations for r in rs),
+                "solve_s": statistics.median(r.info.solve_s for r in rs),
+                "iterations": statistics.median(r.info.iterations for r in rs),
                 **{
                     k: statistics.median(_split(r.trajectory.meta)[k] for r in rs)
                     for k in ("derivatives_s", "solver_s")
@@ -65,7 +65,8 @@ def main() -> None:
             for solver, rs in runs.items()
         }
         row["ipopt_over_fatrop"] = statistics.median(
-            a.solve_s / b.solve_s for a, b in zip(runs["ipopt"], runs["fatrop"], strict=True)
+            a.info.solve_s / b.info.solve_s
+            for a, b in zip(runs["ipopt"], runs["fatrop"], strict=True)
         )
         row["solver_only_ratio"] = row["ipopt"]["solver_s"] / row["fatrop"]["solver_s"]
         pairs = zip(runs["ipopt"], runs["fatrop"], strict=True)

@@ -36,8 +36,8 @@ def main(kind: str, grids: list[int]) -> list[dict[str, object]]:
                 )
                 row: dict[str, object] = {
                     "t_e": r.t_e,
-                    "iterations": r.iterations,
-                    "solve_s": r.solve_s,
+                    "iterations": r.info.iterations,
+                    "solve_s": r.info.solve_s,
                 }
             except PlanningError as e:
                 row = {"error": str(e)}

@@ -23,8 +23,9 @@ from flexsim.mode_aware import CORNER_FRACTION, ModeAwareRule, mode_aware_option
 from flexsim.params import load_params
 from flexsim.planners.cases import plan_case
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant
 from flexsim.reduced import build_reduced_model
-from flexsim.sim import MjcfPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.workspace import sample_motions
 
 
@@ -55,9 +56,9 @@ def main(motions: int, seed: int, grid: int) -> dict[str, Any]:
                         "problem": kind,
                         "corner_bound": corner,
                         "t_e": res.t_e,
-                        "corner": m["max_sigma_b_combined_ratio"],
-                        "eq34": m["max_sigma_b_ratio"],
-                        "residual_vibration": m["residual_vibration"],
+                        "corner": m.max_sigma_b_combined_ratio,
+                        "eq34": m.max_sigma_b_ratio,
+                        "residual_vibration": m.residual_vibration,
                     }
                 )
     summary = {}

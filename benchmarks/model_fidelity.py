@@ -27,8 +27,9 @@ from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.params import load_params, with_overrides
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant
 from flexsim.reduced import build_reduced_model
-from flexsim.sim import MjcfPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.workspace import sample_motions
 
 
@@ -68,8 +69,8 @@ def main(motions: int, grid: int) -> dict[str, Any]:
                         ("rms_y", rms[1]),
                         ("rms_z", rms[2]),
                         ("tcp_error_mm", 1e3 * pos.max()),
-                        ("residual", cm["residual_vibration"]),
-                        ("residual_low", cm["residual_low"]),
+                        ("residual", cm.residual_vibration),
+                        ("residual_low", cm.residual_low),
                     ):
                         rec.setdefault(k, []).append(float(v))
         out[name] = {loop: {k: _stats(v) for k, v in rec.items()} for loop, rec in found.items()}

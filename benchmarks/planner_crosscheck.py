@@ -57,9 +57,9 @@ def main(grid: int, out: Path) -> dict[str, Any]:
             "t_e_without_regularization": bare.t_e,
             "regularization_cost_pct": 100.0 * (ref.t_e - bare.t_e) / bare.t_e,
             "iterations": {
-                "default": ref.iterations,
-                "coarse_optimum": refined.iterations,
-                "rho_0": bare.iterations,
+                "default": ref.info.iterations,
+                "coarse_optimum": refined.info.iterations,
+                "rho_0": bare.info.iterations,
             },
             "wall_s": {"default": wall, "coarse_optimum": wall_r, "rho_0": wall_b},
         }

@@ -32,7 +32,7 @@ def main(quick: bool, out: Path) -> dict[str, float]:
     path = TcpPath.line([1.3, -0.3, -0.4], [1.2, 0.8, 0.4], model.kinematics)
     plan = plan_pctom(model, path, PlannerOptions(N=50 if quick else 200))
     print(
-        f"planned: t_e = {plan.t_e:.4f} s, {plan.iterations} IPOPT iterations, worst bound "
+        f"planned: t_e = {plan.t_e:.4f} s, {plan.info.iterations} IPOPT iterations, worst bound "
         f"excess {max(plan.violations_pct.values()):+.3f} %"
     )
 
@@ -45,14 +45,14 @@ def main(quick: bool, out: Path) -> dict[str, float]:
     )
     m = case_metrics(run, params)
     print(
-        f"AC on the MJCF robot: RMS TCP-acceleration error {m['rms_tcp_acc_error']:.3f} m/s^2, "
-        f"residual vibration {m['residual_vibration']:.3f} m/s^2, max |Q_A| "
-        f"{max(m['max_abs_Q_A']):.0f} N m"
+        f"AC on the MJCF robot: RMS TCP-acceleration error {m.rms_tcp_acc_error:.3f} m/s^2, "
+        f"residual vibration {m.residual_vibration:.3f} m/s^2, max |Q_A| "
+        f"{max(m.max_abs_Q_A):.0f} N m"
     )
     out.mkdir(parents=True, exist_ok=True)
     rrd = write_rrd(out / "plan_and_run.rrd", {"ac": (run, robot)}, kinematics=model.kinematics)
     print(f"recording: {rrd} (open it with `rerun {rrd}`)")
-    return {"t_e": plan.t_e, "residual_vibration": m["residual_vibration"]}
+    return {"t_e": plan.t_e, "residual_vibration": m.residual_vibration}
 
 
 if __name__ == "__main__":

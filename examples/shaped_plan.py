@@ -44,7 +44,7 @@ def main(quick: bool) -> dict[str, float]:
     for name, opts in (("elastic", base), ("shaped, d2Q_A bound", shaped)):
         plan = plan_case(model, "ptptom_elastic", opts)
         run = simulate(MjcfPlant(robot), law, plan.trajectory, SimOptions(settle=0.1, hold=0.6))
-        rv = case_metrics(run, params)["residual_vibration"]
+        rv = case_metrics(run, params).residual_vibration
         print(f"{name}: t_e = {plan.t_e:.4f} s, residual vibration {rv:.3f} m/s^2")
         out[name] = rv
     return out

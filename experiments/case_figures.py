@@ -113,7 +113,7 @@ def _finish(
         "quick": ctx.quick,
         "t_e": traj.duration,
         "planner": planner,
-        **case_metrics(run, ctx.params),
+        **case_metrics(run, ctx.params).as_dict(),
         **extra,
         "units": {
             "t_e": "s",
@@ -162,8 +162,8 @@ def acceleration_figure(ctx: Context, name: str, case: str, figure: int | str) -
     m = case_metrics(run, ctx.params)
     fig.suptitle(
         f"Fig. {figure}: accelerations, {case_title(case)} ($t_e$ = {run.duration:.3f} s)\n"
-        f"TCP RMS error {m['rms_tcp_acc_error']:.2f}, residual vibration "
-        f"{m['residual_vibration']:.2f} m/s$^2$",
+        f"TCP RMS error {m.rms_tcp_acc_error:.2f}, residual vibration "
+        f"{m.residual_vibration:.2f} m/s$^2$",
         fontsize=10,
     )
     _legend(fig, axes)

@@ -35,11 +35,12 @@ from flexsim.path import Path as FlexPath
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant, ReducedPlant
 from flexsim.provenance import provenance
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.rerun_log import write_rrd
 from flexsim.runlog import RunLog
-from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.trajectory import Trajectory
 
 __all__ = [

@@ -36,6 +36,7 @@ from flexsim.experiments.common import EXPERIMENT_TIMESTEP
 from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
 from flexsim.files import read_json
+from flexsim.handover import AdaptationRecord
 from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
 from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
@@ -44,11 +45,12 @@ from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import CASES, cached_case_trajectory
 from flexsim.planners.family import motion_family
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant
 from flexsim.progress import steps
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.runlog import RunLog
 from flexsim.sampling import SIM_KEYS, Perturbation, apply_sample, latin_hypercube, load_spec
-from flexsim.sim import MjcfPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.trajectory import Trajectory
 
 __all__ = [
@@ -237,12 +239,13 @@ def _nominal(params_path: str | None) -> tuple[RobotParams, ReducedModel]:
 
 def _row_metrics(run: RunLog, params: RobotParams) -> dict[str, float]:
     m = case_metrics(run, params)
+    named = m.as_dict()
     after = ~run.phase("settle")
     tcp_err = np.linalg.norm(run["tcp"][after] - run["tcp_des"][after], axis=1)
     return {
         "t_e": run.duration,
-        **{k: float(np.max(m[k])) for k in METRICS if k in m},
-        "residual_share_y": float(m["residual_axis_share"][1]),
+        **{k: float(np.max(named[k])) for k in METRICS if k in named},
+        "residual_share_y": float(m.residual_axis_share[1]),
         "max_tcp_error": float(np.max(tcp_err)),
     }
 
@@ -302,12 +305,13 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
             run, _ = run_case(task, trajectories[case], real=real)
             row.update(_row_metrics(run, real.params))
             if task.config.adaptive:
-                a = run.meta["adaptation"]
-                m = a.get("payload_identified_kg")
+                a = AdaptationRecord.of(run)
+                assert a is not None  # an adaptive run
+                m = a.payload_identified_kg
                 row.update(
                     payload_identified_kg=math.nan if m is None else m,
-                    stretch=a.get("stretch", 1.0) if not a["fell_back"] else 1.0,
-                    fell_back=int(a["fell_back"]),
+                    stretch=1.0 if a.fell_back or a.stretch is None else a.stretch,
+                    fell_back=int(bool(a.fell_back)),
                 )
         except (SimulationUnstableError, ParameterError, ValueError, RuntimeError) as e:
             row.update({k: math.nan for k in METRICS})
@@ -316,9 +320,9 @@ def run_sample(task: SampleTask, trajectories: Mapping[str, Trajectory]) -> list
             row["t_e"] = trajectories[case].duration
             row["error"] = f"{type(e).__name__}: {e}".replace("\n", " ")
         else:
-            held = task.config.adaptive and run.meta["adaptation"].get("held")
+            a = AdaptationRecord.of(run) if task.config.adaptive else None
             # no plan safe for the identified payload: the motion was never started
-            row["error"] = f"held at the start: {run.meta['adaptation']['reason']}" if held else ""
+            row["error"] = f"held at the start: {a.reason}" if a is not None and a.held else ""
         rows.append(row)
     return rows
 

@@ -238,7 +238,7 @@ def _case_table(ctx: Context) -> dict[str, dict[str, Any]]:
         after = ~run.phase("settle")
         out[case] = {
             "t_e": traj.duration,
-            **case_metrics(run, ctx.params),
+            **case_metrics(run, ctx.params).as_dict(),
             "max_abs_Q_A_des": np.max(np.abs(run["Q_A_des"][after]), axis=0).tolist(),
             "max_abs_dQ_A_des": np.max(np.abs(run["dQ_A_des"][after]), axis=0).tolist(),
             "planner": {

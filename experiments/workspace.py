@@ -48,10 +48,11 @@ from flexsim.mode_aware import (
 from flexsim.params import ParameterError, RobotParams, load_params
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import MjcfPlant
 from flexsim.progress import steps
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.runlog import RunLog
-from flexsim.sim import MjcfPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.workspace import REGION, Motion, Region, sample_motions
 
 __all__ = [
@@ -229,11 +230,11 @@ def run_motion(task: MotionTask, shared: Any = None) -> list[dict[str, Any]]:
 
 def _metrics(run: RunLog, params: RobotParams) -> dict[str, float]:
     m = case_metrics(run, params)
-    share = m["residual_axis_share"]
+    share = m.residual_axis_share
     return {
         "t_e": run.duration,
         **{
-            k: float(np.max(m[k]))
+            k: float(np.max(getattr(m, k)))
             for k in (
                 "residual_vibration",
                 "residual_low",

@@ -6,7 +6,8 @@ The main objects are exported here (imported on first use); the parts are subpac
 (figures 5-18, ``reproduce``, the mismatch study). The core: :mod:`flexsim.params` (the parameter
 file), :mod:`flexsim.kinematics`, :mod:`flexsim.reduced` (eqs. 12-16), :mod:`flexsim.mjcf` (the
 "real robot"), :mod:`flexsim.trajectory`, :mod:`flexsim.shaping`; the simulation
-:mod:`flexsim.sim` and :mod:`flexsim.modes`.
+:mod:`flexsim.sim` (with :mod:`flexsim.plants`, :mod:`flexsim.closed_loop`, :mod:`flexsim.handover`)
+and :mod:`flexsim.modes`.
 """
 
 import logging
@@ -36,8 +37,8 @@ _EXPORTS = {
     "simulate": "sim",
     "SimOptions": "sim",
     "SensorNoise": "sim",
-    "MjcfPlant": "sim",
-    "ReducedPlant": "sim",
+    "MjcfPlant": "plants",
+    "ReducedPlant": "plants",
     "case_metrics": "metrics",
     "make_shaper": "shaping",
     "Shaper": "shaping",

@@ -1,6 +1,6 @@
 """The adaptive run: weigh the payload in the settle phase, re-time the plan, re-arm the controller.
 
-:class:`PayloadAdapter` is the :class:`flexsim.sim.Adapter` of ``flexsim simulate --adaptive``
+:class:`PayloadAdapter` is the :class:`flexsim.handover.Adapter` of ``flexsim simulate --adaptive``
 and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulate` ``window`` seconds
 into the settle phase, it
 
@@ -49,12 +49,12 @@ from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
 from flexsim.errors import InputError
+from flexsim.handover import Adaptation, AdaptationRecord
 from flexsim.mode_aware_family import ModeAwareFamily, check_rule, mode_aware_family, rule_options
 from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
 from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 from flexsim.planners.rescale import Retimed, check_retimable, retime
 from flexsim.reduced import ReducedModel
-from flexsim.sim import Adaptation
 from flexsim.trajectory import Trajectory, trajectory_from_samples
 
 __all__ = [
@@ -222,7 +222,7 @@ class PayloadAdapter:
                 payload_identified_kg=None,
                 payload_sigma_kg=None,
             )
-            return Adaptation(None, None, record)
+            return Adaptation(None, None, AdaptationRecord.from_dict(record))
         t1 = time.perf_counter()
         record.update(est.as_dict(), identify_s=t1 - t0)
         rated = float(nominal.params.payload_max_mass)
@@ -292,7 +292,7 @@ class PayloadAdapter:
             record["stretch"] = new.duration / self.trajectory.duration
         law = self._rearmed(model, est.mass)
         record.update(held=False, rearm_s=time.perf_counter() - t2)
-        return Adaptation(law, new, record)
+        return Adaptation(law, new, AdaptationRecord.from_dict(record))
 
     def _rearmed(self, model: ReducedModel, mass: float) -> ControlLaw:
         """The nominal controller re-armed for ``model``: its feed-forward, lumped masses and
@@ -326,7 +326,7 @@ class PayloadAdapter:
         hold = trajectory_from_samples(model, self.trajectory.t - self.trajectory.t[0], z, meta)
         law = self._rearmed(model, mass)
         record.update(held=True, stretch=1.0, rearm_s=time.perf_counter() - t2)
-        return Adaptation(law, hold, record)
+        return Adaptation(law, hold, AdaptationRecord.from_dict(record))
 
     def _from_family(
         self, model: ReducedModel, wanted: float, record: dict[str, Any]

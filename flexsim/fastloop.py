@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from flexsim.codegen import compile_library, generated_source
 from flexsim.errors import InputError
-from flexsim.loop_interface import CONTROL_LOG, MEASUREMENT, REFERENCE, SAMPLE, c_defines
+from flexsim.loop_interface import CONTROL_LOG, GAINS, MEASUREMENT, REFERENCE, SAMPLE, c_defines
 
 __all__ = ["CompiledCycles", "LoopInputs", "compiled_cycles"]
 
@@ -38,12 +38,15 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class LoopInputs:
     """What :func:`flexsim.sim.simulate` hands a plant's compiled loop: the sensor delay in
-    cycles, the reference rows (n, REFERENCE), the noise (n, MEASUREMENT) or None, the start
-    sample y0 (SAMPLE,), the controller's bound buffers (y, r, gains, x_f / u_motor, log,
-    x_f_next) and the (n, CONTROL_LOG) controller log (:mod:`flexsim.loop_interface`)."""
+    cycles, the reference rows (n, REFERENCE), the controller's runtime parameters per cycle
+    (n, GAINS: a gain schedule, so an adaptation's blend runs in the loop), the noise
+    (n, MEASUREMENT) or None, the start sample y0 (SAMPLE,), the controller's bound buffers
+    (y, r, gains, x_f / u_motor, log, x_f_next) and the (n, CONTROL_LOG) controller log
+    (:mod:`flexsim.loop_interface`)."""
 
     delay: int
     references: FloatArray
+    gains: FloatArray
     noise: FloatArray | None
     y0: FloatArray
     inputs: list[FloatArray]
@@ -61,9 +64,10 @@ typedef struct {
   const void* model; void* data; flexsim_mj_fn step; flexsim_mj_fn forward;
   long long substeps, delay, nx, nv, nq;
   const double* R;      /* (n, REFERENCE) reference rows */
+  const double* G;      /* (n, GAINS) the controller's runtime parameters per cycle */
   const double* noise;  /* (n, MEASUREMENT) sensor noise or NULL */
   const double* y0;     /* (SAMPLE,) the sample at the start state */
-  double* y; double* r; const double* gains; double* xf;  /* controller inputs */
+  double* y; double* r; double* xf;                        /* controller inputs */
   double* ctrl; double* log; double* xf_next;             /* controller outputs */
   const double* sensordata; const double* spring; const double* tcp; const double* qpos;
   double* S; double* L; double* P; double* TCP; double* Q;  /* logs; Q may be NULL */
@@ -90,7 +94,7 @@ CASADI_SYMBOL_EXPORT void flexsim_cycles(const flexsim_loop* a, long long k0, lo
       memcpy(a->y, s, FLEXSIM_MEASUREMENT_SIZE * sizeof(double));
     }
     memcpy(a->r, a->R + k * FLEXSIM_REFERENCE_SIZE, FLEXSIM_REFERENCE_SIZE * sizeof(double));
-    arg[0] = a->y; arg[1] = a->r; arg[2] = a->gains; arg[3] = a->xf;
+    arg[0] = a->y; arg[1] = a->r; arg[2] = a->G + k * FLEXSIM_GAINS_SIZE; arg[3] = a->xf;
     res[0] = a->ctrl; res[1] = a->log; res[2] = a->xf_next;
     FLEXSIM_CTL(arg, res, iw, w, 0);
     memcpy(a->xf, a->xf_next, a->nx * sizeof(double));
@@ -117,11 +121,11 @@ class _Loop(ctypes.Structure):
             (n, _P)
             for n in (
                 "R",
+                "G",
                 "noise",
                 "y0",
                 "y",
                 "r",
-                "gains",
                 "xf",
                 "ctrl",
                 "log",
@@ -233,7 +237,7 @@ def compiled_cycles(
     references, noise, y0 = io.references, io.noise, io.y0
     n = len(references)
     keep: list[Any] = [model, data]
-    y, r, gains, xf = io.inputs
+    y, r, _, xf = io.inputs
     u, log_out, xf_next = io.outputs
     nx = len(xf)
     loop = _Loop(
@@ -247,11 +251,11 @@ def compiled_cycles(
         nv=model.nv,
         nq=model.nq,
         R=_ptr(references, keep, (n, REFERENCE.size)),
+        G=_ptr(io.gains, keep, (n, GAINS.size)),
         noise=_ptr(noise, keep, (n, MEASUREMENT.size)),
         y0=_ptr(y0, keep, (SAMPLE.size,)),
         y=_ptr(y, keep, (MEASUREMENT.size,)),
         r=_ptr(r, keep, (REFERENCE.size,)),
-        gains=_ptr(gains, keep),
         xf=_ptr(xf, keep, (nx,)),
         ctrl=_ptr(u, keep, (3,)),
         log=_ptr(log_out, keep, (CONTROL_LOG.size,)),

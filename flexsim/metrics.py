@@ -28,6 +28,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,6 +43,7 @@ from flexsim.stress import bending_stress
 __all__ = [
     "RESIDUAL_BAND_EDGE",
     "RESIDUAL_WINDOW",
+    "RunMetrics",
     "case_metrics",
     "dQ_A_true",
     "max_abs",
@@ -156,31 +159,65 @@ def sigma_b_combined(run: RunLog, params: RobotParams) -> FloatArray:
     return bending_stress(both, params.tube)
 
 
-def case_metrics(run: RunLog, params: RobotParams) -> dict[str, Any]:
-    """Every metric of the module doc for one run, by name: ``rms_tcp_acc_error``,
-    ``residual_vibration`` (+ ``_per_axis``), ``residual_low`` / ``residual_high`` (the split at
-    :data:`RESIDUAL_BAND_EDGE`), ``residual_axis_share``, ``stop_error`` [m/s^2];
-    ``max_abs_Q_A``, ``max_abs_Q_A_est`` [N m] and ``max_abs_dQ_A``, ``max_abs_dQ_A_est``
-    [N m/s] per axis, after the settle phase; ``max_sigma_b_ratio`` (eq. 34, true and
-    ``_est`` from the IMU-based Q_A) and ``max_sigma_b_combined_ratio`` (the tube corner, both
-    directions) as fractions of sigma_max. Floats, and lists of three for the per-axis ones."""
+@dataclass(frozen=True)
+class RunMetrics:
+    """Every metric of the module doc for one run (:func:`case_metrics`): m/s^2 for the
+    accelerations, N m and N m/s per axis for the torques, fractions of sigma_max for the
+    stresses (eq. 34, ``_est`` from the IMU-based Q_A; ``max_sigma_b_combined_ratio`` the tube
+    corner, both directions). :meth:`as_dict` and :meth:`from_dict` are its JSON form."""
+
+    rms_tcp_acc_error: float
+    residual_vibration: float
+    residual_vibration_per_axis: list[float]
+    residual_low: float
+    residual_high: float
+    residual_axis_share: list[float]
+    stop_error: float
+    max_abs_Q_A: list[float]
+    max_abs_dQ_A: list[float]
+    max_abs_Q_A_est: list[float]
+    max_abs_dQ_A_est: list[float]
+    max_sigma_b_ratio: float
+    max_sigma_b_ratio_est: float
+    max_sigma_b_combined_ratio: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Name -> value (floats, and lists of three for the per-axis ones)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunMetrics:
+        """The metrics of :meth:`as_dict`; other keys are left out.
+
+        Raises:
+            InputError: a metric missing from ``d``."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        missing = [k for k in names if k not in d]
+        if missing:
+            raise InputError(f"run metrics: missing {', '.join(missing)}")
+        return cls(**{k: d[k] for k in names})
+
+
+def case_metrics(run: RunLog, params: RobotParams) -> RunMetrics:
+    """Every metric of the module doc for one run (:class:`RunMetrics`), the torques and
+    stresses after the settle phase."""
     smax = params.tube.sigma_max
     comb = sigma_b_combined(run, params)
     combined = float(np.max(max_abs(comb, run)) / smax) if comb.shape[1] else float("nan")
     low, high = residual_bands(run)
-    return {
-        "rms_tcp_acc_error": rms_tcp_acc_error(run),
-        "residual_vibration": residual_vibration(run),
-        "residual_vibration_per_axis": residual_vibration_per_axis(run),
-        "residual_low": low,
-        "residual_high": high,
-        "residual_axis_share": residual_axis_share(run),
-        "stop_error": stop_error(run),
-        "max_abs_Q_A": max_abs(run["Q_A_true"], run).tolist(),
-        "max_abs_dQ_A": max_abs(dQ_A_true(run), run).tolist(),
-        "max_abs_Q_A_est": max_abs(run["Q_A_est"], run).tolist(),
-        "max_abs_dQ_A_est": max_abs(run["dQ_A_est"], run).tolist(),
-        "max_sigma_b_ratio": float(np.max(max_abs(run["sigma_b"], run)) / smax),
-        "max_sigma_b_ratio_est": float(np.max(max_abs(sigma_b_est(run, params), run)) / smax),
-        "max_sigma_b_combined_ratio": combined,
-    }
+    return RunMetrics(
+        rms_tcp_acc_error=rms_tcp_acc_error(run),
+        residual_vibration=residual_vibration(run),
+        residual_vibration_per_axis=residual_vibration_per_axis(run),
+        residual_low=low,
+        residual_high=high,
+        residual_axis_share=residual_axis_share(run),
+        stop_error=stop_error(run),
+        max_abs_Q_A=max_abs(run["Q_A_true"], run).tolist(),
+        max_abs_dQ_A=max_abs(dQ_A_true(run), run).tolist(),
+        max_abs_Q_A_est=max_abs(run["Q_A_est"], run).tolist(),
+        max_abs_dQ_A_est=max_abs(run["dQ_A_est"], run).tolist(),
+        max_sigma_b_ratio=float(np.max(max_abs(run["sigma_b"], run)) / smax),
+        max_sigma_b_ratio_est=float(np.max(max_abs(sigma_b_est(run, params), run)) / smax),
+        max_sigma_b_combined_ratio=combined,
+    )

@@ -402,7 +402,7 @@ def build_spec(params: RobotParams, options: MjcfOptions) -> tuple[mujoco.MjSpec
         ("a2", S.mjSENS_ACCELEROMETER, "imu_tcp", site),
         ("gyro1", S.mjSENS_GYRO, "imu_elbow", site),
         ("gyro2", S.mjSENS_GYRO, "imu_tcp", site),
-    ):  # this order is flexsim.sim.SAMPLE_LAYOUT: sensordata is the sample as it is
+    ):  # this order is flexsim.plants.SAMPLE_LAYOUT: sensordata is the sample as it is
         spec.add_sensor(name=name, type=kind, objname=obj, objtype=objtype)
     return spec, [beam1, beam2]
 

@@ -167,7 +167,7 @@ def cached_plan(
     if use_cache:
         traj.save(file)
     say(
-        f"{name}: t_e = {res.t_e:.4f} s, {res.iterations} IPOPT iterations, "
-        f"{res.build_s + res.solve_s:.1f} s"
+        f"{name}: t_e = {res.t_e:.4f} s, {res.info.iterations} IPOPT iterations, "
+        f"{res.info.build_s + res.info.solve_s:.1f} s"
     )
     return traj, res

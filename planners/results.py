@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from flexsim.chain import ChainSpline, PlanChain
 from flexsim.planners.bounds import dense_check, plan_limits
-from flexsim.planners.problem import PlannerOptions, SolveStatus, TimeOptimalProblem
+from flexsim.planners.problem import PlannerOptions, TimeOptimalProblem
 from flexsim.planners.solveinfo import SolveInfo
 from flexsim.reduced import ReducedModel
 from flexsim.trajectory import Trajectory, sample_trajectory
@@ -30,34 +30,33 @@ class PlanResult:
     trajectory: Trajectory
     spline: ChainSpline  # of sigma (PCTOM, d = 1) or q_A (PTPTOM, d = 3)
     t_e: float
-    status: SolveStatus
-    ipopt_status: str
-    iterations: int
-    build_s: float
-    solve_s: float
+    info: SolveInfo  # how it was solved: status, iterations, times, the solution (warm start)
     violations_pct: dict[str, float]  # worst dense-grid excess over each bound, % of the bound
     boundary_error: float  # worst deviation from the boundary conditions
     path_deviation_m: float  # PCTOM: worst TCP distance from the path (0 for PTPTOM)
-    solution: dict[str, Any]  # x, lam_g (all rows), lam_x, bounded (NLP rows), T: warm start
     options: PlannerOptions
     problem: TimeOptimalProblem = field(repr=False, compare=False)
-    #: with a shaper: the planned chain before shaping (``spline`` is what the robot receives)
-    unshaped: ChainSpline | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def unshaped(self) -> ChainSpline | None:
+        """With a shaper: the planned chain before shaping (``spline`` is what the robot
+        receives); None without one."""
+        return self.info.unshaped if self.options.shaper is not None else None
 
     @property
     def unshaped_t_e(self) -> float:
         """The planned chain's own duration (t_e less the shaper's delay; t_e without one)."""
-        return float(self.solution.get("T", self.t_e))
+        return float(self.info.solution.get("T", self.t_e))
 
     def summary(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
             "t_e": self.t_e,
-            "status": self.status.value,
-            "ipopt_status": self.ipopt_status,
-            "iterations": self.iterations,
-            "build_s": self.build_s,
-            "solve_s": self.solve_s,
+            "status": self.info.status.value,
+            "ipopt_status": self.info.ipopt_status,
+            "iterations": self.info.iterations,
+            "build_s": self.info.build_s,
+            "solve_s": self.info.solve_s,
             "N": self.options.N,
             "elastic_limits": self.options.elastic_limits,
             "violations_pct": self.violations_pct,
@@ -153,18 +152,12 @@ def make_result(
         trajectory=traj,
         spline=spline,
         t_e=float(spline.T),
-        status=info.status,
-        ipopt_status=info.ipopt_status,
-        iterations=info.iterations,
-        build_s=info.build_s,
-        solve_s=info.solve_s,
+        info=info,
         violations_pct=violations,
         boundary_error=bc,
         path_deviation_m=dev,
-        solution=info.solution,
         options=options,
         problem=problem,
-        unshaped=info.unshaped if options.shaper is not None else None,
     )
 
 

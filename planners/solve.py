@@ -96,7 +96,7 @@ def _initial_point(
     27-34: a different NLP starts cold.)"""
     d, N, sc, T_guess = grid.d, grid.N, problem.scale, grid.T_guess
     if warm_start is not None:
-        sol = warm_start.solution
+        sol = warm_start.info.solution
         if sol["x"].shape[0] == grid.nw and np.array_equal(sol["bounded"], bounded):
             _, S0, V0, X0 = grid.split(sol["x"])
             # T (the chain's own duration, before any shaping) is scaled by this solve's guess
@@ -261,7 +261,7 @@ def solve(
         # screened with the payload the warm start was solved for: a replan for another
         # payload keeps the same rows, so its NLP is the one already built (solver cache)
         assert warm_start is not None
-        theta0 = np.asarray(warm_start.solution.get("theta", model.payload), dtype=float)
+        theta0 = np.asarray(warm_start.info.solution.get("theta", model.payload), dtype=float)
         theta0 = problem.point_parameters(theta0[:2])
         keep = rows.near(row_values(full, P, D, b, x0, theta0), options.screen_margin)
     lbx = -np.inf * np.ones(grid.nw)

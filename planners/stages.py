@@ -167,7 +167,7 @@ def solve_shaped(
     assert shaper is not None
     total: dict[str, Any] = {"iterations": 0, "build_s": 0.0, "solve_s": 0.0}
     t0 = time.perf_counter()
-    prev = warm_start.solution.get("shaper_grid") if warm_start is not None else None
+    prev = warm_start.info.solution.get("shaper_grid") if warm_start is not None else None
     ws: PlanResult | None = None
     if warm_start is not None and prev is not None and prev["requested"] == shaper.describe():
         N, T_q, ws = int(prev["N"]), float(prev["T_q"]), warm_start

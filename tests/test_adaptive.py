@@ -20,9 +20,10 @@ from flexsim.params import RobotParams, with_overrides
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions
 from flexsim.planners.rescale import retime
+from flexsim.plants import MjcfPlant, ReducedPlant
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.runlog import RunLog
-from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions, simulate
+from flexsim.sim import SensorNoise, SimOptions, simulate
 from flexsim.trajectory import Trajectory
 
 T = 4e-4

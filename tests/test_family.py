@@ -15,8 +15,9 @@ from flexsim.planners.bounds import dense_check
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.family import PlanFamily, check_family_motion, motion_family
 from flexsim.planners.problem import PlannerOptions
+from flexsim.plants import ReducedPlant
 from flexsim.reduced import ReducedModel
-from flexsim.sim import ReducedPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.trajectory import Trajectory
 
 N = 50

@@ -121,7 +121,7 @@ def test_a_shaped_plan_is_solved_with_ipopt_and_says_why(model):
     assert "stage-wise" in res.trajectory.meta["solver_fallback"]
     # the whole plan is IPOPT's, its unshaped duration estimate too
     ref = plan_case(model, Case("ptptom", True), PlannerOptions(N=60, shaper=shaper))
-    assert (res.t_e, res.iterations) == (ref.t_e, ref.iterations)
+    assert (res.t_e, res.info.iterations) == (ref.t_e, ref.info.iterations)
 
 
 def test_an_unknown_solver_is_refused_naming_the_valid_ones():
@@ -133,7 +133,7 @@ def test_a_fatrop_plan_warm_starts_ipopt_from_its_primal_point(model):
     """FATROP's multipliers follow its own convention: an IPOPT warm start takes the point."""
     case = Case("pctom", True)
     fat = plan_case(model, case, PlannerOptions(N=40, solver="fatrop"))
-    assert fat.solution["solver"] == "fatrop"
+    assert fat.info.solution["solver"] == "fatrop"
     ref = plan_case(model, case, PlannerOptions(N=40))
     warm = plan_case(model, case, PlannerOptions(N=40), warm_start=fat)
     assert warm.trajectory.meta["solver"] == "ipopt"

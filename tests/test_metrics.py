@@ -97,5 +97,5 @@ def test_sigma_b_ratios(params: RobotParams) -> None:
     r["sigma_b"][:] = [0.0, 0.0, -1.5 * smax]
     np.testing.assert_allclose(sigma_b_est(r, params)[:, 0], 0.5 * smax)
     m = case_metrics(r, params)
-    assert m["max_sigma_b_ratio"] == pytest.approx(1.5)
-    assert m["max_sigma_b_ratio_est"] == pytest.approx(0.5)
+    assert m.max_sigma_b_ratio == pytest.approx(1.5)
+    assert m.max_sigma_b_ratio_est == pytest.approx(0.5)

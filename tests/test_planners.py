@@ -99,7 +99,7 @@ def test_transcription_maps_sample_the_chain_exactly(d: int) -> None:
 
 
 def _check_solution(res: PlanResult) -> None:
-    assert res.ipopt_status == "Solve_Succeeded"
+    assert res.info.ipopt_status == "Solve_Succeeded"
     assert max(res.violations_pct.values()) <= 1.0, res.violations_pct
     assert res.boundary_error < 1e-8
     tr = res.trajectory
@@ -138,7 +138,7 @@ def test_warm_start_converges_fast(
     ref = fast_plans["pctom_elastic"]
     res = plan_pctom(model, line, ref.options, warm_start=ref)
     assert res.t_e == pytest.approx(ref.t_e, rel=1e-4)  # singular arcs: a flat optimum
-    assert res.iterations < ref.iterations
+    assert res.info.iterations < ref.info.iterations
 
 
 def test_warm_start_on_a_changed_bound(
@@ -216,7 +216,7 @@ def test_screening_adds_a_row_it_left_out_and_that_binds(
     res = plan_ptptom(tighter, ref.options, start_q=ends[0], end_q=ends[1], warm_start=ref)
     rounds = res.trajectory.meta["screen"]
     assert len(rounds) == 2 and len(calls) == 1
-    assert res.iterations == sum(r["iterations"] for r in rounds)
+    assert res.info.iterations == sum(r["iterations"] for r in rounds)
     every = warm_every_row
     assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"] > rounds[0]["rows"]
     assert res.t_e == pytest.approx(every.t_e, rel=1e-6)
@@ -245,7 +245,9 @@ def test_a_failed_screened_round_is_solved_again_with_every_row(
     res = plan_ptptom(tighter, ref.options, start_q=ends[0], end_q=ends[1], warm_start=ref)
     rounds = res.trajectory.meta["screen"]
     assert [r["status"] for r in rounds] == ["Maximum_Iterations_Exceeded", "Solve_Succeeded"]
-    assert rounds[0]["rows"] < rounds[1]["rows"] and res.iterations == 2 + rounds[1]["iterations"]
+    assert (
+        rounds[0]["rows"] < rounds[1]["rows"] and res.info.iterations == 2 + rounds[1]["iterations"]
+    )
     every = warm_every_row
     assert rounds[1]["rows"] == every.trajectory.meta["screen"][0]["rows"]
     assert res.t_e == pytest.approx(every.t_e, rel=1e-9)
@@ -259,7 +261,9 @@ def test_a_warm_start_from_another_nlp_starts_cold(
     the problem with them (it took 4-6x the cold iterations), so the solve starts cold."""
     ref = fast_plans["pctom_elastic"]
     res = plan_pctom(model, line, ref.options, warm_start=fast_plans["pctom_none"])
-    assert res.iterations == ref.iterations and res.t_e == pytest.approx(ref.t_e, rel=1e-12)
+    assert res.info.iterations == ref.info.iterations and res.t_e == pytest.approx(
+        ref.t_e, rel=1e-12
+    )
 
 
 def test_compiled_rows_do_not_depend_on_the_bounds(
@@ -324,7 +328,7 @@ def test_a_line_as_input_gives_the_plan_of_the_line_compiled_in(model: ReducedMo
     opts = PlannerOptions(N=20)
     a, b = plan_pctom(vm, family, opts), plan_pctom(vm, fixed, opts)
     assert a.t_e == pytest.approx(b.t_e, rel=1e-9)
-    assert a.iterations == b.iterations
+    assert a.info.iterations == b.info.iterations
 
 
 def test_toppra_baseline_is_faster_but_violates_higher_orders(

@@ -16,10 +16,11 @@ from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.params import RobotParams
 from flexsim.path import Path as FlexPath
 from flexsim.planners.polynomial import polynomial_trajectory
+from flexsim.plants import MjcfPlant, ReducedPlant
 from flexsim.reduced import ReducedModel
 from flexsim.rerun_log import _colour, record_runs, write_rrd
 from flexsim.runlog import RunLog
-from flexsim.sim import MjcfPlant, ReducedPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 
 
 def _rerun(*args: str) -> subprocess.CompletedProcess[str]:

@@ -73,7 +73,7 @@ def test_warm_start_of_a_shaped_plan_solves_on_its_grid(
     res = plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1], warm_start=prev)
     rounds = res.trajectory.meta["shaper"]["rounds"]
     assert rounds[0]["N"] == prev.trajectory.meta["N"]  # the earlier plan's grid, no estimate
-    assert res.iterations < prev.iterations
+    assert res.info.iterations < prev.info.iterations
     assert res.t_e > prev.t_e  # a tighter bound takes longer
     assert max(res.violations_pct.values()) <= 0.5
 

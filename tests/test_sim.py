@@ -12,7 +12,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from flexsim.controllers.laws import make_controller
+from flexsim.controllers.laws import ControlLaw, make_controller
+from flexsim.errors import InputError
+from flexsim.handover import Adaptation, AdaptationRecord
 from flexsim.mjcf import (
     MjcfOptions,
     SimulationUnstableError,
@@ -22,10 +24,11 @@ from flexsim.mjcf import (
 from flexsim.params import RobotParams, with_overrides
 from flexsim.path import Path as FlexPath
 from flexsim.planners.polynomial import polynomial_trajectory
+from flexsim.plants import MjcfPlant, ReducedPlant
 from flexsim.reduced import ReducedModel, build_reduced_model
 from flexsim.rerun_log import write_rrd
 from flexsim.runlog import RunLog, RunLogFileError
-from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions, simulate
+from flexsim.sim import SensorNoise, SimOptions, simulate
 from flexsim.trajectory import Trajectory
 
 
@@ -186,6 +189,61 @@ def test_compiled_loop_equals_the_python_loop(
     if runs[0].qpos is not None:
         np.testing.assert_array_equal(runs[0].qpos, runs[1].qpos)
     assert np.max(np.abs(runs[0]["u_motor"])) > 0.1  # the controller really acted
+
+
+@dataclasses.dataclass(frozen=True)
+class _StiffenedGains:
+    """A test adapter: after 20 ms of the settle phase the same trajectory with the motor
+    gains doubled, blended in over 10 ms (the rows :mod:`flexsim.handover` gives the loop)."""
+
+    law: ControlLaw
+    trajectory: Trajectory
+    window: float = 0.02
+    budget: float = 0.1
+    latency: float = 0.004
+    max_stretch: float = 1.0
+    blend: float = 0.01
+
+    def __call__(self, q_M, dq_M, u_motor, cycle: float) -> Adaptation:  # type: ignore[no-untyped-def]
+        g = self.law.gains
+        stiff = dataclasses.replace(g, K_PM=2.0 * g.K_PM, K_DM=2.0 * g.K_DM)
+        law = dataclasses.replace(self.law, gains=stiff)
+        return Adaptation(law, self.trajectory, AdaptationRecord(n_samples=len(q_M)))
+
+
+def test_the_hand_over_runs_as_rows_in_both_loops(
+    robot, model: ReducedModel, fig6: Trajectory
+) -> None:  # type: ignore[no-untyped-def]
+    """An adaptation's new references and gain schedule are rows the loop reads: the C loop
+    runs the blend as the Python loop does, bit for bit, and the new gains act (the run is not
+    the nominal one)."""
+    law = make_controller("ac", model)
+    adapter = _StiffenedGains(law, fig6)
+    opts = [SimOptions(hold=0.1, settle=0.06, compiled_loop=c) for c in (True, False)]
+    runs = [simulate(MjcfPlant(robot), law, fig6, o, adapter=adapter) for o in opts]
+    assert [r.meta["compiled_loop"] for r in runs] == [True, False]
+    for k in runs[0].fields:
+        np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
+    rec = AdaptationRecord.of(runs[0])
+    assert rec is not None and rec.as_dict() == runs[0].meta["adaptation"]
+    assert rec.fell_back is False and rec.n_samples == round(0.02 / 4e-4) - 1
+    assert rec.blend_s == pytest.approx(0.01) and rec.t_e_adapted == fig6.duration
+    assert rec.payload_identified_kg is None and "payload_identified_kg" not in rec.as_dict()
+    nominal = simulate(MjcfPlant(robot), law, fig6, opts[0])
+    assert AdaptationRecord.of(nominal) is None
+    u, u0 = runs[0]["u_motor"], nominal["u_motor"]
+    switch = round((0.02 + 0.004) / 4e-4)
+    np.testing.assert_array_equal(u[:switch], u0[:switch])  # the same run up to the switch
+    assert np.max(np.abs(u[switch:] - u0[switch:])) > 1e-3
+
+
+def test_an_adaptation_record_names_a_key_it_does_not_know() -> None:
+    rec = AdaptationRecord(payload_identified_kg=2.0, fell_back=False)
+    assert AdaptationRecord.from_dict(rec.as_dict()) == rec
+    with pytest.raises(
+        InputError, match=r"unknown field.*payload_kg.*valid:.*payload_identified_kg"
+    ):
+        AdaptationRecord.from_dict({"payload_kg": 2.0})
 
 
 def test_single_factorization_step_equals_implicitfast(robot) -> None:  # type: ignore[no-untyped-def]

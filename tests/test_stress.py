@@ -20,8 +20,9 @@ from flexsim.planners.points import CORNER, point_type_for
 from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.problems import ptptom_problem
+from flexsim.plants import MjcfPlant
 from flexsim.reduced import ReducedModel
-from flexsim.sim import MjcfPlant, SimOptions, simulate
+from flexsim.sim import SimOptions, simulate
 from flexsim.stress import section_moments, thin_wall_section_modulus
 
 #: link angles over the workspace: stretched, folded, raised, lowered

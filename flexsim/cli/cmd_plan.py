@@ -192,9 +192,9 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
     worst = max(summary["violations_pct"].items(), key=lambda kv: kv[1])
     print(
         f"{args.planner.upper()} {'with' if res.options.elastic_limits else 'without'} the elastic "
-        f"bounds, N = {summary['N']}: t_e = {res.t_e:.4f} s ({res.status.value}, "
-        f"{res.iterations} iterations of {summary['solver'].upper()}, {res.build_s:.2f} s build "
-        f"+ {res.solve_s:.2f} s solve)"
+        f"bounds, N = {summary['N']}: t_e = {res.t_e:.4f} s ({res.info.status.value}, "
+        f"{res.info.iterations} iterations of {summary['solver'].upper()}, "
+        f"{res.info.build_s:.2f} s build + {res.info.solve_s:.2f} s solve)"
     )
     if summary["solver_fallback"]:
         print(f"solved with IPOPT, not FATROP: {summary['solver_fallback']}")

@@ -32,6 +32,7 @@ SIMULATE_UNITS = {
 
 def simulate(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.controllers.laws import make_controller
+    from flexsim.handover import AdaptationRecord
     from flexsim.metrics import (
         RESIDUAL_WINDOW,
         max_abs,
@@ -42,8 +43,9 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         stop_error,
     )
     from flexsim.mjcf import MjcfOptions, build_robot
+    from flexsim.plants import MjcfPlant, ReducedPlant
     from flexsim.rerun_log import check_viewer, record_runs
-    from flexsim.sim import MjcfPlant, ReducedPlant, SensorNoise, SimOptions
+    from flexsim.sim import SensorNoise, SimOptions
     from flexsim.sim import simulate as run_simulation
     from flexsim.trajectory import Trajectory, TrajectoryFileError, check_trajectory
 
@@ -141,21 +143,20 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         )
         + f"; {summary['realtime_factor']:.1f}x real time"
     )
-    a = summary["adaptation"]
+    a = AdaptationRecord.of(run)
     if a is not None:
-        if a["fell_back"]:
-            print(f"adaptive: fell back to the nominal plan ({a.get('reason', '')})")
-        elif a.get("held"):
+        if a.fell_back:
+            print(f"adaptive: fell back to the nominal plan ({a.reason or ''})")
+        elif a.held:
             print(
-                f"adaptive: payload {a['payload_identified_kg']:.3f} kg, no plan is safe for "
-                f"it ({a.get('reason', '')}): the arm held at the start, the motion not "
-                "started"
+                f"adaptive: payload {a.payload_identified_kg:.3f} kg, no plan is safe for "
+                f"it ({a.reason or ''}): the arm held at the start, the motion not started"
             )
         else:
             print(
-                f"adaptive: payload {a['payload_identified_kg']:.3f} +- "
-                f"{a['payload_sigma_kg']:.3f} kg, {a['replan']}: {a['t_e_nominal']:.4f} -> "
-                f"{a['t_e_adapted']:.4f} s, identify + replan + re-arm {a['total_s']:.3f} s"
+                f"adaptive: payload {a.payload_identified_kg:.3f} +- "
+                f"{a.payload_sigma_kg:.3f} kg, {a.replan}: {a.t_e_nominal:.4f} -> "
+                f"{a.t_e_adapted:.4f} s, identify + replan + re-arm {a.total_s:.3f} s"
             )
     print(f"wrote {out}" + (f" and {rrd}" if rrd else ""))
     return 0
