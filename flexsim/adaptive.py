@@ -52,6 +52,7 @@ from flexsim.errors import InputError
 from flexsim.handover import Adaptation, AdaptationRecord
 from flexsim.mode_aware_family import ModeAwareFamily, check_rule, mode_aware_family, rule_options
 from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
+from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 from flexsim.planners.rescale import Retimed, check_retimable, retime
 from flexsim.reduced import ReducedModel
@@ -368,7 +369,7 @@ def replan_mode_aware(
     from flexsim.planners.ptptom import plan_ptptom
 
     here, opts, line = rule_options(model, trajectory, elastic_margin=elastic_margin)
-    if trajectory.meta["kind"] == "pctom":
+    if PlanMeta.of(trajectory).kind == "pctom":
         return plan_pctom(here, Path.line(line[0], line[1], here.kinematics), opts).trajectory
     q0, q1 = trajectory.q_A[0], trajectory.q_A[-1]
     return plan_ptptom(here, opts, start_q=q0, end_q=q1).trajectory

@@ -41,6 +41,7 @@ from flexsim.mode_aware import ModeAwareRule, mode_aware_options
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.family import FAMILY_STEP, neighbours
+from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
 from flexsim.planners.rescale import Retimed, retime
 from flexsim.reduced import ReducedModel
@@ -78,6 +79,14 @@ def check_rule(trajectory: Trajectory) -> None:
         )
 
 
+def _shaper(plan: Trajectory) -> dict[str, Any]:
+    """A family member's shaper record (every member is a shaped plan)."""
+    shaper = PlanMeta.of(plan).shaper
+    if shaper is None:
+        raise InputError("a mode-aware plan family holds an unshaped plan")
+    return shaper
+
+
 def rule_options(
     model: ReducedModel,
     trajectory: Trajectory,
@@ -90,11 +99,12 @@ def rule_options(
     ones tightened by ``elastic_margin``, the shaper and d2Q_A bound at ``model``'s end-pose
     modes, or at ``modes`` (:func:`flexsim.mode_aware.mode_aware_options`)."""
     check_rule(trajectory)
-    meta = trajectory.meta
-    origin = meta["origin"]["mode_aware"]
+    meta = PlanMeta.of(trajectory, purpose="a mode-aware re-plan")
+    origin = meta.mode_aware
+    assert origin is not None  # check_rule
     limits = {k: np.asarray(v, dtype=float) for k, v in origin.get("limits", {}).items()}
     for name in ("Q_A", "dQ_A"):
-        bound = np.asarray(limits.get(name, meta["limits"][name]), dtype=float)
+        bound = np.asarray(limits.get(name, meta.limits[name]), dtype=float)
         limits[name] = bound * (1.0 - elastic_margin)
     base = PlannerOptions(
         N=int(origin["N"]),
@@ -107,14 +117,14 @@ def rule_options(
         float(origin["ramp_periods"]),
         None if corner is None else float(corner),
     )
-    if meta["kind"] == "pctom":
+    if meta.kind == "pctom":
         assert trajectory.chain is not None and trajectory.chain.line is not None
         line = np.asarray(trajectory.chain.line, dtype=float)
     else:
         _, (a, b) = model.kinematics.fk(np.stack([trajectory.q_A[0], trajectory.q_A[-1]]))
         line = np.stack([a, b])
     here = model.with_path(line[0], line[1])
-    return here, mode_aware_options(here, meta["kind"], base, rule, modes=modes), line
+    return here, mode_aware_options(here, meta.kind, base, rule, modes=modes), line
 
 
 @dataclass(frozen=True)
@@ -208,7 +218,7 @@ class ModeAwareFamily:
         assert chains[0] is not None and chains[1] is not None
         path = chains[0].path(here.kinematics) if chains[0].variable == "sigma" else None
         motion = BlendedChains((chains[0].spline, chains[1].spline), a, path)
-        shapers = [self.plans[k].meta["shaper"] for k in (i, j)]
+        shapers = [_shaper(self.plans[k]) for k in (i, j)]
         requested = opts.shaper.describe()
         f_m = min(f for _, f, _ in opts.shaper.modes)
         f_ij = [min(md["frequency_hz"] for md in sh["modes"]) for sh in shapers]
@@ -221,7 +231,7 @@ class ModeAwareFamily:
             meta.pop(k, None)
         # re-timed, the blend is z(t / lambda) exactly: the search scales these samples
         traj = sample_trajectory(here, motion, meta=meta)
-        own = [self.plans[k].meta["violations_pct"] for k in (i, j)]
+        own = [PlanMeta.of(self.plans[k]).violations_pct or {} for k in (i, j)]
         allowed = {n: max(0.0, *(p.get(n, 0.0) for p in own)) for n in names}
         stretch = 4.0 if max_duration is None else max(1.0, max_duration / motion.duration)
 
@@ -253,7 +263,7 @@ class ModeAwareFamily:
         """The end-pose modes ((frequency [Hz], damping ratio) each) at ``mass``, linear between
         the two plans around it (each plan's meta holds those its shaper was asked for)."""
         i, j, a = self.neighbours(mass)
-        ms = [self.plans[k].meta["shaper"]["requested"]["modes"] for k in (i, j)]
+        ms = [_shaper(self.plans[k])["requested"]["modes"] for k in (i, j)]
         if len(ms[0]) != len(ms[1]):
             ms[1] = ms[0]
         return [
@@ -282,7 +292,7 @@ def mode_aware_family(
     if not (np.isfinite(step) and step > 0):
         raise InputError(f"a plan family's payload step must be a finite mass > 0 kg, got {step}")
     check_rule(trajectory)
-    kind = trajectory.meta["kind"]
+    kind = PlanMeta.of(trajectory).kind
     if kind == "ptptom":  # the family plans between the IK of the end points, as the case does
         kin = model.kinematics
         q = trajectory.q_A[[0, -1]]

@@ -17,6 +17,7 @@ _EXPORTS = {
     "InfeasibleProblemError": "problem",
     "SolveStatus": "problem",
     "PlanResult": "results",
+    "PlanMeta": "plan_meta",
     "SolveInfo": "solveinfo",
     "plan_pctom": "pctom",
     "plan_ptptom": "ptptom",

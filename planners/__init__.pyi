@@ -6,6 +6,7 @@ from flexsim.planners.cases import Case as Case
 from flexsim.planners.cases import cached_case_trajectory as cached_case_trajectory
 from flexsim.planners.cases import plan_case as plan_case
 from flexsim.planners.pctom import plan_pctom as plan_pctom
+from flexsim.planners.plan_meta import PlanMeta as PlanMeta
 from flexsim.planners.polynomial import polynomial_trajectory as polynomial_trajectory
 from flexsim.planners.posthoc import shape_plan as shape_plan
 from flexsim.planners.problem import InfeasibleProblemError as InfeasibleProblemError

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from flexsim.chain import ChainSpline, PlanChain
 from flexsim.errors import InputError
 from flexsim.planners.cases import Case, cached_plan
+from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.rescale import Retimed, chain_trajectory, check_retimable, retime
 from flexsim.reduced import ReducedModel
@@ -91,7 +92,7 @@ class PlanFamily:
         """The excess over each bound [%] of the two plans around ``mass`` on their own models
         (the larger of their dense-sample checks, >= 0): what the plan for ``mass`` may have."""
         i, j, _ = self.neighbours(mass)
-        pcts = [self.plans[k].meta["violations_pct"] for k in (i, j)]
+        pcts = [PlanMeta.of(self.plans[k]).violations_pct or {} for k in (i, j)]
         return {n: max(0.0, *(p[n] for p in pcts)) for n in pcts[0]}
 
     def plan_for(
@@ -153,8 +154,8 @@ def check_family_motion(model: ReducedModel, trajectory: Trajectory) -> tuple[Ca
     again at other payloads: an unshaped PCTOM plan along its line, or a PTPTOM plan between
     the IK of two TCP points; else ValueError saying what is missing."""
     check_retimable(trajectory)
-    meta = trajectory.meta
-    kind, c = meta.get("kind"), trajectory.chain
+    meta = PlanMeta.of(trajectory)
+    kind, c = meta.kind, trajectory.chain
     if kind not in ("pctom", "ptptom") or c is None:
         raise InputError(
             "a plan family re-plans a PCTOM or PTPTOM plan from its chain: the "
@@ -175,7 +176,7 @@ def check_family_motion(model: ReducedModel, trajectory: Trajectory) -> tuple[Ca
                 "a PTPTOM plan family re-plans between the IK of the plan's end "
                 "points; this plan's joint angles are another IK branch"
             )
-    return Case(kind, bool(meta["elastic_limits"])), line
+    return Case(kind, meta.elastic_limits), line
 
 
 def motion_family(
@@ -197,12 +198,15 @@ def motion_family(
     from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 
     case, line = check_family_motion(model, trajectory)
-    meta = trajectory.meta
+    meta = PlanMeta.of(trajectory)
+    if meta.N is None or meta.regularization is None:
+        raise InputError(
+            "a plan family re-plans on the plan's grid and regularization: this plan's meta "
+            "holds no 'N' / 'regularization'"
+        )
     rated = float(model.params.payload_max_mass)
     payloads = np.linspace(0.0, rated, int(np.ceil(rated / step - 1e-9)) + 1)
-    opts = PlannerOptions(
-        N=int(meta["N"]), regularization=float(meta["regularization"]), limits=dict(meta["limits"])
-    )
+    opts = PlannerOptions(N=meta.N, regularization=meta.regularization, limits=dict(meta.limits))
     here = model.with_path(line[0], line[1])
     kept: list[float] = []
     plans: list[Trajectory] = []

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from flexsim.chain import ChainSpline, PlanChain
 from flexsim.errors import InputError
 from flexsim.planners.bounds import dense_check, excess_pct
+from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
 from flexsim.reduced import ReducedModel
@@ -111,13 +112,7 @@ def chain_trajectory(model: ReducedModel, chain: PlanChain, meta: dict[str, Any]
 def check_retimable(trajectory: Trajectory, *, allow_shaped: bool = False) -> None:
     """Raise ValueError unless ``trajectory`` is a plan :func:`retime` can re-time (a shaped
     plan only with ``allow_shaped``: re-timed, its bounds hold, its shaper is detuned)."""
-    meta = trajectory.meta
-    if "limits" not in meta or "elastic_limits" not in meta:
-        raise InputError(
-            "re-timing needs a planned trajectory (flexsim plan ...): its meta "
-            "holds no 'limits' / 'elastic_limits'"
-        )
-    if meta.get("shaper") and not allow_shaped:
+    if PlanMeta.of(trajectory, purpose="re-timing").shaper and not allow_shaped:
         raise InputError(
             "a shaped (mode-aware) plan cannot be re-timed: its shaper is tuned "
             "to the mode's period, which re-timing would stretch"
@@ -150,18 +145,18 @@ def retime(
         InfeasibleProblemError: no lambda up to ``max_stretch`` meets the bounds (names them).
     """
     check_retimable(trajectory, allow_shaped=allow_shaped)
-    meta = trajectory.meta
+    meta = PlanMeta.of(trajectory, purpose="re-timing")
     if not (math.isfinite(max_stretch) and max_stretch >= 1):
         raise InputError(f"max_stretch must be a finite number >= 1, got {max_stretch}")
     if not 0.0 <= elastic_margin < 0.5:
         raise InputError(f"elastic_margin must be in [0, 0.5), got {elastic_margin}")
-    limits = {k: np.asarray(v, dtype=float) for k, v in meta["limits"].items()}
+    limits = meta.bounds()
     names = tuple(
         n
         for n in BOUND_NAMES
         if n in limits
         and np.all(np.isfinite(limits[n]))
-        and (meta["elastic_limits"] or n not in ELASTIC)
+        and (meta.elastic_limits or n not in ELASTIC)
     )
     # no worse than the plan on its own model (its samples hold that model's flat outputs)
     own = {

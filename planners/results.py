@@ -135,7 +135,7 @@ def make_result(
         sig = spline.derivatives(traj.t)[:, :, 0]
         sigma = sig[:4].T
         dev = float(np.max(np.linalg.norm(traj.tcp - path.points(sig[0]), axis=1)))
-    meta.update({"violations_pct": violations, "boundary_error": bc, "path_deviation_m": dev})
+    checked = {"violations_pct": violations, "boundary_error": bc, "path_deviation_m": dev}
     chain = None
     if path is None:
         chain = PlanChain(spline, "q_A", t0=float(traj.t[0]))
@@ -146,7 +146,8 @@ def make_result(
             np.stack([path.points([0.0])[0], path.points([1.0])[0]]),
             t0=float(traj.t[0]),
         )
-    traj = dataclasses.replace(traj, sigma=sigma, chain=chain)
+    # the dense check is the plan's too (PlanMeta.violations_pct): its meta holds it
+    traj = dataclasses.replace(traj, sigma=sigma, chain=chain, meta={**traj.meta, **checked})
     return PlanResult(
         kind=problem.kind,
         trajectory=traj,

@@ -47,9 +47,7 @@ def fake_planner(model: ReducedModel, monkeypatch: pytest.MonkeyPatch) -> list[s
         return SimpleNamespace(
             trajectory=traj,
             t_e=1.0,
-            iterations=0,
-            build_s=0.0,
-            solve_s=0.0,
+            info=SimpleNamespace(iterations=0, build_s=0.0, solve_s=0.0),
             summary=lambda: {"t_e": 1.0, "iterations": 0},
         )
 

@@ -10,11 +10,15 @@ import numpy as np
 import pytest
 
 from flexsim.chain import ChainSpline
+from flexsim.errors import InputError
 from flexsim.params import RobotParams, with_overrides
 from flexsim.path import Path
 from flexsim.planners import points, solve, transcription
+from flexsim.planners.bounds import plan_limits
 from flexsim.planners.pctom import pctom_problem, plan_pctom
+from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.points import BOUND_NAMES
+from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import (
     InfeasibleProblemError,
     PlannerOptions,
@@ -46,6 +50,32 @@ def fast_plans(
         out[f"pctom_{tag}"] = plan_pctom(model, line, opts)
         out[f"ptptom_{tag}"] = plan_ptptom(model, opts, start_q=ends[0], end_q=ends[1])
     return out
+
+
+@pytest.mark.parametrize("case", ["pctom_elastic", "ptptom_none"])
+def test_a_plans_meta_reads_as_its_plan_meta(
+    model: ReducedModel, fast_plans: dict[str, PlanResult], case: str
+) -> None:
+    """What re-timing and the plan families read of a plan is what it was planned with."""
+    res = fast_plans[case]
+    meta = PlanMeta.of(res.trajectory)
+    assert meta.kind == res.kind == case.split("_")[0]
+    assert meta.elastic_limits is res.options.elastic_limits
+    assert meta.N == res.info.N == N_FAST and meta.regularization == res.options.regularization
+    assert meta.violations_pct == res.violations_pct and meta.shaper is None
+    assert meta.solver == "ipopt" and meta.solver_fallback is None and meta.mode_aware is None
+    limits = plan_limits(model, res.options)
+    assert set(meta.bounds()) <= set(limits)
+    for name, bound in meta.bounds().items():
+        np.testing.assert_array_equal(bound, np.asarray(limits[name], dtype=float))
+
+
+def test_plan_meta_names_what_a_trajectory_that_is_not_a_plan_lacks(
+    model: ReducedModel, line: Path
+) -> None:
+    poly = polynomial_trajectory(model, line, 1.0)
+    with pytest.raises(InputError, match=r"re-timing needs a planned trajectory.*'limits'"):
+        PlanMeta.of(poly, purpose="re-timing")
 
 
 def test_chain_spline_is_exact() -> None:
