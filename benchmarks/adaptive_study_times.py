@@ -23,11 +23,11 @@ import numpy as np
 
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.mode_aware_family import rule_options
-from flexsim.params import load_params
+from flexsim.model.params import load_params
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.cases import CASES, cached_plan
 from flexsim.planners.problem import PlannerOptions
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.trajectory import Trajectory
 
 
 def known_plan(model: ReducedModel, case: str, payload: float, opts: PlannerOptions) -> Trajectory:

@@ -17,7 +17,7 @@ motion's mode-aware plan family (:mod:`flexsim.mode_aware_family`; ``--solve``: 
 instead, :func:`flexsim.adaptive.replan_mode_aware`); with ``--known`` against the plan solved
 in full with the payload known. The run takes the new plan at the modelled latency, 0.25 s, and
 records how much later a real robot would start (late_s). ``--hold S`` runs S seconds after
-the motion and reports the residual vibration (:func:`flexsim.metrics.residual_vibration`).
+the motion and reports the residual vibration (:func:`flexsim.analysis.metrics.residual_vibration`).
 Prints JSON: per run, and medians and maxima over the runs.
 Run: ``python benchmarks/bench_adaptive.py [--payloads 0 1 2 3 4 5] [--optimal | --mode-aware
 [--solve]] [--known] [--margin-per-kg 0.03] [--hold 0.6]``.
@@ -33,18 +33,18 @@ import time
 from datetime import date
 from typing import Any
 
-import flexsim.codegen as codegen
+import flexsim.codegen.library as codegen
 from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter, replan_mode_aware
+from flexsim.analysis.metrics import residual_vibration
 from flexsim.controllers.laws import make_controller
-from flexsim.metrics import residual_vibration
-from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
-from flexsim.params import load_params
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
 from flexsim.planners.cases import CASES, cached_plan, plan_case
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant
-from flexsim.reduced import build_reduced_model
-from flexsim.sim import SensorNoise, SimOptions, simulate
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.simulation import SensorNoise, SimOptions, simulate
 
 TIMES = ("identify_s", "replan_s", "rearm_s", "references_s", "total_s")
 

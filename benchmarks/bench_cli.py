@@ -30,7 +30,7 @@ README_IMPORTS = """
 from flexsim import MjcfOptions, MjcfPlant, build_reduced_model, build_robot, case_metrics
 from flexsim import SimOptions, load_params, simulate
 from flexsim.controllers import make_controller
-from flexsim.path import Path
+from flexsim.motion.path import Path
 from flexsim.planners import PlannerOptions, plan_pctom
 """
 TARGETS_S = {"flexsim --help": 0.3, "README imports": 1.5, "flexsim plan pctom (cached)": 1.5}

@@ -19,13 +19,13 @@ import mujoco
 import numpy as np
 
 from flexsim.controllers.laws import make_controller
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.params import load_params
-from flexsim.path import Path
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.polynomial import polynomial_trajectory
-from flexsim.plants import MjcfPlant, ReducedPlant
-from flexsim.reduced import build_reduced_model
-from flexsim.sim import SimOptions, simulate
+from flexsim.sim.plants import MjcfPlant, ReducedPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 
 def _median(metas: list[dict[str, float]], key: str) -> float:

@@ -1,5 +1,5 @@
 """Benchmark: gcc's speed on the generated code, the rates behind the first-compile progress bar
-(:data:`flexsim.codegen.COMPILE_RATE`).
+(:data:`flexsim.codegen.library.COMPILE_RATE`).
 
 Generates the C of the flatness map, one controller step and both planners' point libraries
 (the largest code flexsim compiles), compiles each at -O0 and -O1 into a temporary folder (the
@@ -21,13 +21,13 @@ from pathlib import Path
 
 import casadi as ca
 
-from flexsim.codegen import CFLAGS, _compiler, generated_source
+from flexsim.codegen.library import CFLAGS, _compiler, generated_source
 from flexsim.controllers.laws import make_controller
-from flexsim.params import load_params
-from flexsim.path import Path as FlexPath
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.path import Path as FlexPath
 from flexsim.planners.points import point_functions, point_rows
 from flexsim.planners.problems import pctom_problem, ptptom_problem
-from flexsim.reduced import build_reduced_model
 
 
 def _sources() -> dict[str, str]:

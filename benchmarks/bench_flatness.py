@@ -12,10 +12,10 @@ import time
 
 import numpy as np
 
-from flexsim.params import load_params
-from flexsim.path import Path
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.polynomial import PathPolynomial
-from flexsim.reduced import build_reduced_model
 
 
 def _times(fn, repeats: int) -> list[float]:  # type: ignore[no-untyped-def]

@@ -14,8 +14,8 @@ import time
 import mujoco
 import numpy as np
 
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.params import load_params
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params
 
 
 def _rate(

@@ -4,7 +4,7 @@ The point libraries take the motion as an input (a line's end points for PCTOM; 
 do not depend on its rest positions), so a new motion compiles nothing: ``flexsim plan
 {pctom,ptptom} --start X,Y,Z --end X,Y,Z`` of a new motion should take as long as the paper's
 line (target: within +10 %). Each repeat plans, in turn, the paper's line and a motion of
-:func:`flexsim.workspace.sample_motions` that no earlier repeat used (seed 1000 + repeat), as
+:func:`flexsim.motion.workspace.sample_motions` that no earlier repeat used (seed 1000 + repeat), as
 whole processes; prints JSON with the median wall times, their ratio, and the compiled
 libraries the cache gained (target 0). Warm the cache first (one ``flexsim plan`` of each
 problem). Run: ``python benchmarks/bench_new_motion.py [--repeats 7] [--grid 200]``.
@@ -21,10 +21,10 @@ import sys
 import tempfile
 import time
 
-from flexsim.cache import cache_dir
-from flexsim.kinematics import Kinematics
-from flexsim.params import load_params
-from flexsim.workspace import sample_motions
+from flexsim.infra.cache import cache_dir
+from flexsim.model.kinematics import Kinematics
+from flexsim.model.params import load_params
+from flexsim.motion.workspace import sample_motions
 
 
 def _plan(problem: str, start: list[float], end: list[float], grid: int, out: str) -> float:

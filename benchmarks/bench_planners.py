@@ -19,12 +19,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from flexsim.params import load_params
-from flexsim.path import Path
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions, PlanningError
 from flexsim.planners.ptptom import plan_ptptom
-from flexsim.reduced import build_reduced_model
 
 
 def naive_pctom(model: Any, path: Path, N: int, elastic: bool) -> dict[str, object]:

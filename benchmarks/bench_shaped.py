@@ -21,11 +21,11 @@ import statistics
 import time
 
 from flexsim.mode_aware import mode_aware_options
-from flexsim.params import load_params
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
 from flexsim.planners.cases import plan_case
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.results import PlanResult
-from flexsim.reduced import build_reduced_model
 
 
 def main(repeats: int) -> dict[str, object]:

@@ -15,10 +15,10 @@ import argparse
 import json
 import statistics
 
-from flexsim.params import load_params
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
 from flexsim.planners import PlannerOptions
 from flexsim.planners.cases import Case, plan_case
-from flexsim.reduced import build_reduced_model
 
 CASES = ("pctom_elastic", "ptptom_elastic", "pctom_none", "ptptom_none")
 

@@ -26,14 +26,14 @@ import os
 import time
 from collections.abc import Callable
 
-from flexsim.codegen import OPT_ENV
-from flexsim.params import load_params, with_overrides
-from flexsim.path import Path
+from flexsim.codegen.library import OPT_ENV
+from flexsim.model.params import load_params, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.ptptom import plan_ptptom
 from flexsim.planners.results import PlanResult
-from flexsim.reduced import ReducedModel, build_reduced_model
 
 
 def main(bounds: list[float], levels: list[str | None]) -> list[dict[str, object]]:

@@ -10,12 +10,12 @@ from __future__ import annotations
 import json
 import sys
 
-from flexsim.params import load_params
-from flexsim.path import Path
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions, PlanningError
 from flexsim.planners.ptptom import plan_ptptom
-from flexsim.reduced import build_reduced_model
 
 
 def main(kind: str, grids: list[int]) -> list[dict[str, object]]:

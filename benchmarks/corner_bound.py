@@ -16,17 +16,17 @@ import json
 import statistics
 from typing import Any
 
+from flexsim.analysis.metrics import case_metrics
 from flexsim.controllers.laws import make_controller
-from flexsim.metrics import case_metrics
-from flexsim.mjcf import MjcfOptions, build_robot
 from flexsim.mode_aware import CORNER_FRACTION, ModeAwareRule, mode_aware_options
-from flexsim.params import load_params
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.workspace import sample_motions
 from flexsim.planners.cases import plan_case
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant
-from flexsim.reduced import build_reduced_model
-from flexsim.sim import SimOptions, simulate
-from flexsim.workspace import sample_motions
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 
 def main(motions: int, seed: int, grid: int) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 """Study: what the joint-torque gains of axis 1 (eq. 17, diagonal) do to the out-of-plane modes
-in closed loop, from the linearised loop of :mod:`flexsim.modes` (MJCF robot, AC, one cycle
+in closed loop, from the linearised loop of :mod:`flexsim.sim.modes` (MJCF robot, AC, one cycle
 sensor delay, the dQ_A filter), at sigma = 0, 0.5, 1 of the path.
 
 The default gain rule (:mod:`flexsim.controllers.gains`) gives K_DQ = 0 on axes 1 and 2: it
@@ -19,10 +19,10 @@ import numpy as np
 
 from flexsim.controllers.gains import Gains
 from flexsim.controllers.laws import make_controller
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.modes import closed_loop_modes
-from flexsim.params import load_params
-from flexsim.reduced import build_reduced_model
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
+from flexsim.sim.modes import closed_loop_modes
 
 
 def main() -> None:

@@ -18,10 +18,10 @@ import statistics
 from pathlib import Path
 
 from flexsim.mode_aware import DEFAULT_BAND, frequency_band
-from flexsim.params import load_params, models_dir
-from flexsim.reduced import build_reduced_model
-from flexsim.sampling import load_spec
-from flexsim.workspace import sample_motions
+from flexsim.model.params import load_params, models_dir
+from flexsim.model.reduced import build_reduced_model
+from flexsim.model.sampling import load_spec
+from flexsim.motion.workspace import sample_motions
 
 
 def main(motions: int, spec_path: Path) -> dict[str, object]:

@@ -21,16 +21,16 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.analysis.metrics import case_metrics, tcp_acc_error
 from flexsim.controllers.laws import make_controller
-from flexsim.metrics import case_metrics, tcp_acc_error
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.params import load_params, with_overrides
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import load_params, with_overrides
+from flexsim.model.reduced import build_reduced_model
+from flexsim.motion.workspace import sample_motions
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant
-from flexsim.reduced import build_reduced_model
-from flexsim.sim import SimOptions, simulate
-from flexsim.workspace import sample_motions
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 
 def _stats(values: list[float]) -> dict[str, float]:

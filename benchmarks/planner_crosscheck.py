@@ -27,11 +27,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.params import load_params
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
 from flexsim.planners.cases import CASES, Case, plan_case
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.results import PlanResult, chattering
-from flexsim.reduced import build_reduced_model
 
 
 def _solve(model: Any, case: str, opts: PlannerOptions) -> tuple[PlanResult, float]:

@@ -7,7 +7,7 @@
 * :mod:`flexsim.controllers.gains` diagonal gains by a stated rule.
 """
 
-from flexsim._exports import lazy_exports
+from flexsim.infra.exports import lazy_exports
 
 _EXPORTS = {
     "CONTROLLERS": "laws",

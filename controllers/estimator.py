@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.reduced import ReducedModel
+from flexsim.model.reduced import ReducedModel
 
 __all__ = ["LumpedMasses", "estimator_basis", "estimator_expr", "fit_lumped_masses"]
 

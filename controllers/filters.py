@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
 
 __all__ = ["DiscreteFilter", "derivative_filter"]
 

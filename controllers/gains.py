@@ -23,12 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
-from flexsim.reduced import ReducedModel
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
 
 __all__ = ["Gains", "axis_damping", "design_gains"]
 
-#: the gains of eq. (17), in the order of :data:`flexsim.loop_interface.GAINS`
+#: the gains of eq. (17), in the order of :data:`flexsim.sim.loop_interface.GAINS`
 GAIN_FIELDS = ("K_PM", "K_DM", "K_PQ", "K_DQ")
 
 FloatArray = NDArray[np.float64]
@@ -51,7 +51,7 @@ class Gains:
                 raise InputError(f"gain {name} must be 3 finite values >= 0, got {v.tolist()}")
 
     def vector(self) -> FloatArray:
-        """The gains of eq. (17), the first part of the :data:`flexsim.loop_interface.GAINS`
+        """The gains of eq. (17), the first part of the :data:`flexsim.sim.loop_interface.GAINS`
         layout (the lumped masses follow: ``ControlLaw.gain_vector``)."""
         return np.concatenate([getattr(self, f) for f in GAIN_FIELDS]).astype(float)
 

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.codegen import BoundFunction, MappedEvaluator, compile_function
+from flexsim.codegen.library import BoundFunction, MappedEvaluator, compile_function
 from flexsim.controllers.estimator import (
     LumpedMasses,
     estimator_basis,
@@ -45,9 +45,9 @@ from flexsim.controllers.estimator import (
 )
 from flexsim.controllers.filters import DiscreteFilter, derivative_filter
 from flexsim.controllers.gains import Gains, design_gains
-from flexsim.errors import InputError
-from flexsim.loop_interface import CONTROL_LOG, GAINS, MEASUREMENT, REFERENCE
-from flexsim.reduced import ReducedModel
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.sim.loop_interface import CONTROL_LOG, GAINS, MEASUREMENT, REFERENCE
 
 __all__ = ["CONTROLLERS", "TORQUE_REFERENCES", "ControlLaw", "make_controller", "reference_rows"]
 
@@ -105,7 +105,7 @@ class ControlLaw:
     @cached_property
     def step_function(self) -> ca.Function:
         """(y, r, gains, x_f) -> (u_motor, log, x_f_next), column vectors in the layouts of
-        :mod:`flexsim.loop_interface` (y a MEASUREMENT, r a REFERENCE, gains GAINS, log a
+        :mod:`flexsim.sim.loop_interface` (y a MEASUREMENT, r a REFERENCE, gains GAINS, log a
         CONTROL_LOG); u_motor = u / i clipped to the drive's torque limit."""
         Y, R, G = MEASUREMENT, REFERENCE, GAINS
         y = ca.SX.sym("y", Y.size)
@@ -157,7 +157,7 @@ class ControlLaw:
         return np.concatenate([self.dQ_filter.steady_state(float(v)) for v in Q_A0])
 
     def gain_vector(self) -> FloatArray:
-        """The step's runtime parameters (:data:`flexsim.loop_interface.GAINS`): the gains of
+        """The step's runtime parameters (:data:`flexsim.sim.loop_interface.GAINS`): the gains of
         eq. (17), then the lumped masses of eq. (20)."""
         return np.concatenate([self.gains.vector(), [self.masses.m2, self.masses.m3]])
 

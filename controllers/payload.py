@@ -1,6 +1,6 @@
 """Payload identification from what the controller measures while the robot stands still.
 
-The unknowns are the payload parameters theta of :data:`flexsim.reduced.PAYLOAD_KEYS`: the
+The unknowns are the payload parameters theta of :data:`flexsim.model.reduced.PAYLOAD_KEYS`: the
 mass m and its centre-of-mass offset c along the tip axis (link 2's x). The data are the motor
 angles and speeds the controller received (q_M, dq_M) and the motor torques it commanded
 (u_motor) over a window of the settle phase. The accelerometers are not used: at rest they see
@@ -46,8 +46,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
-from flexsim.reduced import COULOMB_SMOOTHING, ReducedModel
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import COULOMB_SMOOTHING, ReducedModel
 
 __all__ = [
     "IdentificationError",

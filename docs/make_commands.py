@@ -19,7 +19,8 @@ Every command of `flexsim` with its options, as `flexsim <command> --help` print
 or after the command.
 
 `--json` (every command that has it) prints one JSON object (a list for `model params` and
-`model validate`) on stdout, indented: plain names (those of `flexsim.metrics` for run metrics)
+`model validate`) on stdout, indented: plain names (those of `flexsim.analysis.metrics` for run
+metrics)
 and, where values carry units, a `units` map from a key to its unit; per-axis values are lists of
 three. Records the library keeps as they are (the adaptation record of `simulate --adaptive`)
 keep their own unit-suffixed keys, as `units` says.

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from flexsim.experiments.mismatch import StudyConfig, run_study, study_trajectories
 from flexsim.experiments.mismatch_report import report
-from flexsim.sampling import Perturbation
+from flexsim.model.sampling import Perturbation
 
 
 def main(samples: int, quick: bool, out: Path) -> dict[str, object]:

@@ -21,7 +21,7 @@ from flexsim import (
     write_rrd,
 )
 from flexsim.controllers import make_controller
-from flexsim.path import Path as TcpPath
+from flexsim.motion.path import Path as TcpPath
 from flexsim.planners import PlannerOptions, plan_pctom
 
 

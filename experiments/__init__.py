@@ -1,7 +1,7 @@
 """Experiments: one module per paper figure (5-17), the mode-aware plans and their figures,
 ``reproduce``, the Pareto front (fig. 18) and the model-mismatch study."""
 
-from flexsim._exports import lazy_exports
+from flexsim.infra.exports import lazy_exports
 
 _EXPORTS = {
     "Context": "common",

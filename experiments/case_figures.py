@@ -14,7 +14,8 @@ case's closed-loop run (AC on the MJCF robot, :meth:`Context.case_run`):
 Each writes ``<name>.png`` and ``.pdf`` and ``summary.json`` in its folder, links the case's
 recording (``runs/<kind>[_mode_aware].rrd``: the case with the ones it is compared with,
 :meth:`Context.case_recording`), and returns the summary (the
-case's metrics of :mod:`flexsim.metrics` plus the figure's own). The figures of a kind (with,
+case's metrics of :mod:`flexsim.analysis.metrics` plus the figure's own). The figures of a kind
+(with,
 without the elastic bounds, mode-aware) share their y limits, so their heights compare.
 """
 
@@ -27,11 +28,11 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from flexsim.analysis.metrics import case_metrics, dQ_A_true, sigma_b_combined, sigma_b_est
 from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
-from flexsim.metrics import case_metrics, dQ_A_true, sigma_b_combined, sigma_b_est
 from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import Case
-from flexsim.runlog import RunLog
+from flexsim.sim.runlog import RunLog
 
 __all__ = ["acceleration_figure", "case_title", "stress_figure", "torque_figure"]
 

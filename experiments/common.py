@@ -25,23 +25,23 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.atomic import atomic_write, atomic_write_text, jsonable
+from flexsim.analysis.metrics import RESIDUAL_WINDOW
+from flexsim.analysis.rerun_log import write_rrd
 from flexsim.controllers.laws import ControlLaw, make_controller
-from flexsim.metrics import RESIDUAL_WINDOW
-from flexsim.mjcf import MjcfOptions, Robot, build_robot
+from flexsim.infra.atomic import atomic_write, atomic_write_text, jsonable
+from flexsim.infra.provenance import provenance
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
-from flexsim.params import RobotParams, load_params
-from flexsim.path import Path as FlexPath
+from flexsim.model.mjcf import MjcfOptions, Robot, build_robot
+from flexsim.model.params import RobotParams, load_params
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path as FlexPath
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant, ReducedPlant
-from flexsim.provenance import provenance
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.rerun_log import write_rrd
-from flexsim.runlog import RunLog
-from flexsim.sim import SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.plants import MjcfPlant, ReducedPlant
+from flexsim.sim.runlog import RunLog
+from flexsim.sim.simulation import SimOptions, simulate
 
 __all__ = [
     "FIG6_DURATION",
@@ -288,6 +288,6 @@ def figure_canvas(fig: Any) -> dict[str, Any]:
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:
-    """``summary.json`` with what made it (:func:`flexsim.provenance.provenance`)."""
+    """``summary.json`` with what made it (:func:`flexsim.infra.provenance.provenance`)."""
     data = {**summary, "provenance": provenance()}
     return atomic_write_text(folder / "summary.json", json.dumps(jsonable(data), indent=1))

@@ -12,8 +12,8 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 
+from flexsim.analysis.rerun_log import write_rrd
 from flexsim.experiments.common import Context, figure_canvas, figure_layout, nrms, save_figure
-from flexsim.rerun_log import write_rrd
 
 NAME = "fig05_model_verification"
 

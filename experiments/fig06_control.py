@@ -2,7 +2,7 @@
 feed-forward + the feedback of eq. (17) with the eq.-(20) accelerometer estimate) on the MJCF
 robot, along the degree-9 line, T = 1.05 s: TCP accelerations 3a_2 against the desired ones.
 
-Summary: ``rms_tcp_acc_error`` and ``residual_vibration`` (:mod:`flexsim.metrics`: RMS of
+Summary: ``rms_tcp_acc_error`` and ``residual_vibration`` (:mod:`flexsim.analysis.metrics`: RMS of
 |a2 - a2_des| over the motion, its peak in the first 0.5 s of the hold), each ``{"pd", "ac"}``
 in m/s^2; and the RMS error of the eq.-(20) estimate against the true gear spring torque per
 axis.
@@ -16,9 +16,9 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from flexsim.analysis.metrics import residual_vibration, rms_tcp_acc_error, tcp_acc_error
+from flexsim.analysis.rerun_log import write_rrd
 from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
-from flexsim.metrics import residual_vibration, rms_tcp_acc_error, tcp_acc_error
-from flexsim.rerun_log import write_rrd
 
 NAME = "fig06_control"
 

@@ -15,8 +15,8 @@ import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 
+from flexsim.analysis.rerun_log import write_scene_rrd
 from flexsim.experiments.common import Context, figure_canvas, figure_layout, save_figure
-from flexsim.rerun_log import write_scene_rrd
 
 NAME = "fig07_path"
 

@@ -1,11 +1,11 @@
 """Model-mismatch study: Monte Carlo over the real robot's parameters (``flexsim mismatch``).
 
 The planner and the controller keep the nominal reduced model; for each sample of the spec
-(:mod:`flexsim.sampling`, seeded Latin hypercube) the MJCF robot is built from the perturbed
+(:mod:`flexsim.model.sampling`, seeded Latin hypercube) the MJCF robot is built from the perturbed
 parameters and each case (PCTOM / PTPTOM with / without the elastic bounds, planned once per
 study on the nominal model) is run on it with AC. Each (sample, case) gives one row of the
 study table (:mod:`flexsim.experiments.study_table`): the sample's values, the metrics of
-:mod:`flexsim.metrics` (worst axis for the per-axis ones), the TCP position error, and
+:mod:`flexsim.analysis.metrics` (worst axis for the per-axis ones), the TCP position error, and
 ``error`` (empty, or why the run failed: an unstable simulation is recorded, the study goes on).
 
 Execution: a local process pool by default (``workers``), or a Dask distributed cluster
@@ -29,29 +29,29 @@ from typing import Any
 import numpy as np
 
 from flexsim.adaptive import ADAPTIVE_SETTLE, AdaptOptions, PayloadAdapter
-from flexsim.atomic import atomic_write_text, clean_stale
-from flexsim.codegen import source_digest
-from flexsim.errors import InputError
+from flexsim.analysis.metrics import RESIDUAL_WINDOW, case_metrics
+from flexsim.codegen.library import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
 from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize, read_rows
-from flexsim.files import read_json
-from flexsim.handover import AdaptationRecord
-from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
-from flexsim.mjcf import MjcfOptions, SimulationUnstableError, build_robot
+from flexsim.infra.atomic import atomic_write_text, clean_stale
+from flexsim.infra.errors import InputError
+from flexsim.infra.files import read_json
+from flexsim.infra.progress import steps
 from flexsim.mode_aware import MODE_AWARE_CASES, mode_aware_options
 from flexsim.mode_aware_family import mode_aware_family
-from flexsim.params import ParameterError, RobotParams, load_params
+from flexsim.model.mjcf import MjcfOptions, SimulationUnstableError, build_robot
+from flexsim.model.params import ParameterError, RobotParams, load_params
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.model.sampling import SIM_KEYS, Perturbation, apply_sample, latin_hypercube, load_spec
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.cases import CASES, cached_case_trajectory
 from flexsim.planners.family import motion_family
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant
-from flexsim.progress import steps
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.runlog import RunLog
-from flexsim.sampling import SIM_KEYS, Perturbation, apply_sample, latin_hypercube, load_spec
-from flexsim.sim import SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.handover import AdaptationRecord
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.runlog import RunLog
+from flexsim.sim.simulation import SimOptions, simulate
 
 __all__ = [
     "METRICS",
@@ -253,7 +253,7 @@ def _row_metrics(run: RunLog, params: RobotParams) -> dict[str, float]:
 @dataclass(frozen=True)
 class _RealRobot:
     params: RobotParams
-    robot: Any  # flexsim.mjcf.Robot
+    robot: Any  # flexsim.model.mjcf.Robot
     sensor_delay: float | None
 
 

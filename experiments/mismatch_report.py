@@ -18,14 +18,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from scipy.stats import spearmanr
 
-from flexsim.atomic import atomic_write_text
-from flexsim.errors import InputError
+from flexsim.analysis.rerun_log import write_rrd
 from flexsim.experiments.common import figure_layout, save_figure, write_summary
 from flexsim.experiments.mismatch import METRICS, SampleTask, StudyConfig, run_case
 from flexsim.experiments.study_table import read_rows
-from flexsim.files import read_json
-from flexsim.rerun_log import write_rrd
-from flexsim.trajectory import Trajectory
+from flexsim.infra.atomic import atomic_write_text
+from flexsim.infra.errors import InputError
+from flexsim.infra.files import read_json
+from flexsim.motion.trajectory import Trajectory
 
 __all__ = ["analyse", "compare_studies", "report", "study_label"]
 

@@ -41,10 +41,12 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale, undone_on_write_failure
+from flexsim.analysis.metrics import case_metrics
 from flexsim.experiments.common import Context, save_figure
-from flexsim.metrics import case_metrics
+from flexsim.infra.atomic import atomic_write_text, clean_stale, undone_on_write_failure
+from flexsim.infra.progress import steps
 from flexsim.mode_aware import ModeAwareRule, mode_aware_options, mode_shaper
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.bounds import dense_check, minimal_polynomial_duration, plan_limits
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.polynomial import PathPolynomial, polynomial_trajectory
@@ -53,8 +55,6 @@ from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.results import PlanResult
 from flexsim.planners.ruckig_baseline import ruckig_trajectory
 from flexsim.planners.toppra_baseline import plan_toppra, plan_toppra_joint, toppra_trajectory
-from flexsim.progress import steps
-from flexsim.trajectory import Trajectory
 
 __all__ = ["DDQ_BOUNDS", "ELASTIC_SCALES", "FAMILIES", "LEVELS", "pareto", "pareto_front"]
 

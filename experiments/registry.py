@@ -6,8 +6,8 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from flexsim.errors import InputError
 from flexsim.experiments.common import Context
+from flexsim.infra.errors import InputError
 
 __all__ = ["EXPERIMENTS", "MODE_AWARE_MODULES", "MODULES", "run_experiment"]
 

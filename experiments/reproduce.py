@@ -1,6 +1,6 @@
 """``flexsim reproduce``: plan the paper's four cases, run every experiment (figs. 5-17) and write
 ``<out>/summary.md`` and ``<out>/summary.json``: paper against ours, the per-case metrics of
-:mod:`flexsim.metrics`, each of the paper's claims checked with numbers, and links to every
+:mod:`flexsim.analysis.metrics`, each of the paper's claims checked with numbers, and links to every
 figure and recording.
 
 The plans come from the disk cache when they were made before with the same parameters,
@@ -17,14 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale, undone_on_write_failure
-from flexsim.errors import InputError
+from flexsim.analysis.metrics import RESIDUAL_WINDOW, case_metrics
 from flexsim.experiments.common import Context
 from flexsim.experiments.registry import MODE_AWARE_MODULES, MODULES, run_experiment
-from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
+from flexsim.infra.atomic import atomic_write_text, clean_stale, undone_on_write_failure
+from flexsim.infra.errors import InputError
+from flexsim.infra.progress import steps
 from flexsim.mode_aware import MODE_AWARE_CASES
 from flexsim.planners.cases import CASES, PAPER
-from flexsim.progress import steps
 
 __all__ = [
     "ALL_CASES",
@@ -59,7 +59,8 @@ def check_claims(
 ) -> list[dict[str, Any]]:
     """The paper's claims, each ``{"claim", "holds", "evidence"}`` with the numbers.
 
-    ``cases`` maps the four case names to their metrics (:func:`flexsim.metrics.case_metrics`
+    ``cases`` maps the four case names to their metrics
+    (:func:`flexsim.analysis.metrics.case_metrics`
     plus ``t_e`` and the planned ``max_abs_Q_A_des`` / ``max_abs_dQ_A_des``); ``bounds`` holds
     the ``Q_A`` and ``dQ_A`` bounds per axis.
     """
@@ -288,7 +289,7 @@ def _markdown(summary: dict[str, Any]) -> str:
         "",
         "Q_A, dQ_A and sigma_b are the real robot's (gear spring torques and their rate, beam "
         "first-hinge moments); residual vibration is the peak |a2 - a2_des| in the first "
-        f"{RESIDUAL_WINDOW} s after the motion (definitions: `flexsim.metrics`).",
+        f"{RESIDUAL_WINDOW} s after the motion (definitions: `flexsim.analysis.metrics`).",
         "",
         "## Per case",
         "",

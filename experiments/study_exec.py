@@ -24,8 +24,8 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from typing import Any, Protocol
 
-from flexsim._exports import require
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.infra.exports import require
 
 __all__ = ["CONNECT_TIMEOUT_S", "Task", "check_connect_timeout", "check_scheduler", "execute"]
 

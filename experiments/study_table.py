@@ -16,8 +16,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from flexsim.atomic import atomic_write_text
-from flexsim.errors import InputError
+from flexsim.infra.atomic import atomic_write_text
+from flexsim.infra.errors import InputError
 
 __all__ = ["StudyTableError", "append_rows", "finalize", "finalize_by", "read_rows"]
 

@@ -1,6 +1,7 @@
 """The workspace study (``flexsim workspace``): every planning method on many motions, not one.
 
-For N seeded random motions (:func:`flexsim.workspace.sample_motions`: straight TCP lines in a
+For N seeded random motions (:func:`flexsim.motion.workspace.sample_motions`: straight TCP lines in
+a
 documented region of the workspace), each problem (``path``: PCTOM along the line, eq. 29;
 ``ptp``: PTPTOM between its ends, eq. 31) is planned in each case (``elastic``: the paper's
 Q_A / dQ_A bounds; ``none``: without them; ``mode_aware``: the elastic bounds, a d2Q_A bound
@@ -29,15 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.atomic import atomic_write_text, clean_stale
-from flexsim.codegen import source_digest
-from flexsim.errors import InputError
+from flexsim.analysis.metrics import RESIDUAL_WINDOW, case_metrics
+from flexsim.codegen.library import source_digest
 from flexsim.experiments.common import EXPERIMENT_TIMESTEP
 from flexsim.experiments.study_exec import CONNECT_TIMEOUT_S, check_scheduler, execute
 from flexsim.experiments.study_table import append_rows, finalize_by, read_rows
-from flexsim.files import read_json
-from flexsim.metrics import RESIDUAL_WINDOW, case_metrics
-from flexsim.mjcf import MjcfOptions, Robot, SimulationUnstableError, build_robot
+from flexsim.infra.atomic import atomic_write_text, clean_stale
+from flexsim.infra.errors import InputError
+from flexsim.infra.files import read_json
+from flexsim.infra.progress import steps
 from flexsim.mode_aware import (
     DEFAULT_BAND,
     RAMP_PERIODS,
@@ -45,15 +46,15 @@ from flexsim.mode_aware import (
     end_pose_modes,
     mode_aware_options,
 )
-from flexsim.params import ParameterError, RobotParams, load_params
+from flexsim.model.mjcf import MjcfOptions, Robot, SimulationUnstableError, build_robot
+from flexsim.model.params import ParameterError, RobotParams, load_params
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.workspace import REGION, Motion, Region, sample_motions
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import MjcfPlant
-from flexsim.progress import steps
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.runlog import RunLog
-from flexsim.sim import SimOptions, simulate
-from flexsim.workspace import REGION, Motion, Region, sample_motions
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.runlog import RunLog
+from flexsim.sim.simulation import SimOptions, simulate
 
 __all__ = [
     "CASES",
@@ -368,7 +369,7 @@ def _finalize(table: Path, columns: list[str]) -> Path:
 def _warm_up(w: _Worker, grid: int, say: Callable[[str], None]) -> None:
     """Build the compiled code every worker loads (the point libraries, the flatness map, the
     controller's step) once here, so the workers do not compile it side by side."""
-    from flexsim.path import Path as FlexPath
+    from flexsim.motion.path import Path as FlexPath
     from flexsim.planners.points import point_type_for
     from flexsim.planners.problems import pctom_problem, ptptom_problem
 

@@ -17,11 +17,11 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flexsim.atomic import atomic_write_text
 from flexsim.experiments.common import figure_layout, save_figure, write_summary
 from flexsim.experiments.study_table import read_rows
 from flexsim.experiments.workspace import CASES, PROBLEMS, WorkspaceConfig
-from flexsim.workspace import sample_motions
+from flexsim.infra.atomic import atomic_write_text
+from flexsim.motion.workspace import sample_motions
 
 __all__ = ["analyse", "report"]
 
@@ -193,7 +193,7 @@ def _markdown(config: WorkspaceConfig, summary: dict[str, Any]) -> str:
         "# Workspace study",
         "",
         f"{n} motions (seed {config.seed}; straight lines of {config.region.min_length:g} m or "
-        f"more in the region of flexsim.workspace) x 2 problems x 3 cases, plans N = "
+        f"more in the region of flexsim.motion.workspace) x 2 problems x 3 cases, plans N = "
         f"{config.grid} on the nominal reduced model, each one closed-loop AC run on the "
         "nominal MJCF robot.",
         "",
@@ -258,8 +258,8 @@ def _markdown(config: WorkspaceConfig, summary: dict[str, Any]) -> str:
 def report(config: WorkspaceConfig, folder: Path) -> dict[str, Any]:
     """Write ``fig_workspace.png``, ``summary.json`` and ``summary.md`` from the table in
     ``folder``; returns the summary."""
-    from flexsim.kinematics import Kinematics
-    from flexsim.params import load_params
+    from flexsim.model.kinematics import Kinematics
+    from flexsim.model.params import load_params
 
     kin = Kinematics.from_params(load_params(config.params_path))
     motions = sample_motions(kin, config.motions, config.seed, config.region)

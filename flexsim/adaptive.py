@@ -1,7 +1,9 @@
 """The adaptive run: weigh the payload in the settle phase, re-time the plan, re-arm the controller.
 
-:class:`PayloadAdapter` is the :class:`flexsim.handover.Adapter` of ``flexsim simulate --adaptive``
-and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulate` ``window`` seconds
+:class:`PayloadAdapter` is the :class:`flexsim.sim.handover.Adapter` of ``flexsim simulate
+--adaptive``
+and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulation.simulate` ``window``
+seconds
 into the settle phase, it
 
 1. identifies the payload (mass, and its offset along the tip axis where identifiable) from
@@ -19,7 +21,7 @@ into the settle phase, it
    for eq. (20) and its gains (the compiled step takes them as inputs: nothing is compiled).
 
 Every step runs on the payload-parametric compiled code of the nominal model
-(:meth:`flexsim.reduced.ReducedModel.with_payload`). An unidentifiable payload gives no
+(:meth:`flexsim.model.reduced.ReducedModel.with_payload`). An unidentifiable payload gives no
 controller: nothing is known to be wrong with the nominal one, which runs its plan, and the
 record says why (``fell_back``). A payload identified but with no plan safe for it (beyond the
 robot's rating, no feasible re-plan or re-timing) never starts the nominal plan, whose bounds
@@ -48,15 +50,15 @@ from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.gains import design_gains
 from flexsim.controllers.laws import ControlLaw
 from flexsim.controllers.payload import IdentificationError, identify_payload
-from flexsim.errors import InputError
-from flexsim.handover import Adaptation, AdaptationRecord
+from flexsim.infra.errors import InputError
 from flexsim.mode_aware_family import ModeAwareFamily, check_rule, mode_aware_family, rule_options
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.trajectory import Trajectory, trajectory_from_samples
 from flexsim.planners.family import FAMILY_STEP, PlanFamily, motion_family
 from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import InfeasibleProblemError, PlanningError
 from flexsim.planners.rescale import Retimed, check_retimable, retime
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, trajectory_from_samples
+from flexsim.sim.handover import Adaptation, AdaptationRecord
 
 __all__ = [
     "ADAPTIVE_SETTLE",
@@ -364,7 +366,7 @@ def replan_mode_aware(
     Raises:
         ValueError: a trajectory without its rule (:func:`check_replannable`).
         PlanningError, InfeasibleProblemError: the planner's."""
-    from flexsim.path import Path
+    from flexsim.motion.path import Path
     from flexsim.planners.pctom import plan_pctom
     from flexsim.planners.ptptom import plan_ptptom
 

@@ -16,7 +16,7 @@ within a few milliseconds. A mode-aware plan keeps every bound of the paper and 
   ringing near 100 Hz included);
 * an input shaper planned into the problem (:func:`flexsim.planners.stages.solve_shaped`) at
   the end pose's lightly damped modes, robust over the frequency uncertainty the user states
-  (``band``: the SI shaper over f (1 -+ band), :mod:`flexsim.shaping`): every bound holds on
+  (``band``: the SI shaper over f (1 -+ band), :mod:`flexsim.motion.shaping`): every bound holds on
   the shaped trajectory the robot receives.
 
 :data:`DEFAULT_BAND` is the end-pose mode's frequency spread over the ranges of the
@@ -34,16 +34,16 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.analysis.metrics import RESIDUAL_BAND_EDGE
 from flexsim.controllers.laws import make_controller
-from flexsim.errors import InputError
-from flexsim.metrics import RESIDUAL_BAND_EDGE
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.modes import Mode, closed_loop_modes
-from flexsim.params import RobotParams
+from flexsim.infra.errors import InputError
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import RobotParams
+from flexsim.model.reduced import ReducedModel
+from flexsim.model.sampling import Perturbation, apply_sample
+from flexsim.motion.shaping import Shaper, make_shaper
 from flexsim.planners.problem import PlannerOptions
-from flexsim.reduced import ReducedModel
-from flexsim.sampling import Perturbation, apply_sample
-from flexsim.shaping import Shaper, make_shaper
+from flexsim.sim.modes import Mode, closed_loop_modes
 
 __all__ = [
     "DEFAULT_BAND",
@@ -126,7 +126,8 @@ def end_pose_modes(model: ReducedModel, *, controller: str = "ac") -> list[Mode]
     MJCF robot at the end of the configured path (where both problems stop), with the
     ``controller`` law of ``model`` and the parameter file's sensor delay. Where none is that
     lightly damped (a few poses of the workspace), the least damped one above
-    :data:`~flexsim.metrics.RESIDUAL_BAND_EDGE` (the arm's first pair, which the motor and torque
+    :data:`~flexsim.analysis.metrics.RESIDUAL_BAND_EDGE` (the arm's first pair, which the motor and
+    torque
     loops damp well, is below it): what rings longest after the stop."""
 
     def build() -> tuple[Mode, ...]:

@@ -35,17 +35,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.chain import ChainSpline
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
 from flexsim.mode_aware import ModeAwareRule, mode_aware_options
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline
+from flexsim.motion.trajectory import Trajectory, sample_trajectory
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.cases import cached_plan
 from flexsim.planners.family import FAMILY_STEP, neighbours
 from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions, PlanningError
 from flexsim.planners.rescale import Retimed, retime
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, sample_trajectory
 
 __all__ = [
     "BlendedChains",
@@ -131,8 +131,8 @@ def rule_options(
 class BlendedChains:
     """(1 - a) y_0 + a y_1 in normalised time tau = t / T (two chains of one motion, each on a
     grid of its own), re-timed by ``stretch``; a flat-output source
-    (:func:`flexsim.trajectory.sample_trajectory`). A sigma chain (PCTOM) goes to q_A through
-    ``path`` (:meth:`flexsim.path.Path.joint_derivatives`)."""
+    (:func:`flexsim.motion.trajectory.sample_trajectory`). A sigma chain (PCTOM) goes to q_A through
+    ``path`` (:meth:`flexsim.motion.path.Path.joint_derivatives`)."""
 
     parts: tuple[ChainSpline, ChainSpline]
     weight: float

@@ -9,7 +9,7 @@ point's compiled rows), :mod:`~flexsim.planners.transcription` and :mod:`~flexsi
 starts, refinement, shaping), :mod:`~flexsim.planners.results` (the plan, re-checked).
 """
 
-from flexsim._exports import lazy_exports
+from flexsim.infra.exports import lazy_exports
 
 _EXPORTS = {
     "PlannerOptions": "problem",

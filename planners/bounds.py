@@ -14,12 +14,12 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
-from flexsim.option_rules import check_options
+from flexsim.infra.errors import InputError
+from flexsim.infra.option_rules import check_options
+from flexsim.model.reduced import ReducedModel
+from flexsim.model.stress import thin_wall_section_modulus
 from flexsim.planners.points import BOUND_NAMES, CORNER, ELASTIC, ROWS, limits_of, model_limits
 from flexsim.planners.problem import SIGMA_CORNER, InfeasibleProblemError, PlannerOptions
-from flexsim.reduced import ReducedModel
-from flexsim.stress import thin_wall_section_modulus
 
 __all__ = [
     "bound_names",

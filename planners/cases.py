@@ -17,16 +17,16 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from flexsim.cache import cache_dir
-from flexsim.codegen import source_digest
-from flexsim.errors import InputError
-from flexsim.path import Path as FlexPath
+from flexsim.codegen.library import source_digest
+from flexsim.infra.cache import cache_dir
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path as FlexPath
+from flexsim.motion.trajectory import Trajectory, TrajectoryFileError
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.ptptom import plan_ptptom
 from flexsim.planners.results import PlanResult
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, TrajectoryFileError
 
 __all__ = ["CASES", "PAPER", "Case", "cached_case_trajectory", "cached_plan", "plan_case"]
 
@@ -74,7 +74,7 @@ def plan_case(
         return plan_pctom(
             model, FlexPath.from_params(params), opts, progress=progress, warm_start=warm_start
         )
-    # the IK of the parameter file's TCP points (the elbow branch of flexsim.kinematics)
+    # the IK of the parameter file's TCP points (the elbow branch of flexsim.model.kinematics)
     return plan_ptptom(
         model,
         opts,
@@ -88,7 +88,7 @@ def plan_case(
 def _code_digest() -> str:
     """SHA-256 of the source a planned trajectory depends on: this module and everything it
     imports in ``flexsim`` (the planners, the model, the trajectory format), and CasADi's
-    version (:func:`flexsim.codegen.source_closure`)."""
+    version (:func:`flexsim.codegen.library.source_closure`)."""
     return source_digest(__name__)
 
 

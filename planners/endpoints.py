@@ -4,7 +4,7 @@ A TCP point and a link-angle vector are both three numbers, so the planners neve
 one they were given: :func:`plan_ptptom <flexsim.planners.ptptom.plan_ptptom>` takes
 ``start_q=`` / ``end_q=`` (link angles [rad]) or ``start_tcp=`` / ``end_tcp=`` (TCP points [m],
 mapped by the analytic IK on the robot's elbow branch), and
-:func:`plan_pctom <flexsim.planners.pctom.plan_pctom>` a :class:`flexsim.path.Path` or the
+:func:`plan_pctom <flexsim.planners.pctom.plan_pctom>` a :class:`flexsim.motion.path.Path` or the
 straight line's ``start_tcp=`` / ``end_tcp=``.
 """
 
@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
-from flexsim.path import Path
-from flexsim.reduced import ReducedModel
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
 
 __all__ = ["joint_ends", "pctom_path"]
 
@@ -56,7 +56,7 @@ def joint_ends(
     Raises:
         TypeError: an end given both ways, or not at all.
         ValueError: not three finite numbers; a TCP point out of reach
-            (:class:`flexsim.kinematics.UnreachableError`)."""
+            (:class:`flexsim.model.kinematics.UnreachableError`)."""
     out = []
     for end, q, tcp in (("start", start_q, start_tcp), ("end", end_q, end_tcp)):
         _one_of(end, q, tcp)
@@ -78,12 +78,13 @@ def pctom_path(
     ``end_tcp`` (eq. 32), never both.
 
     Raises:
-        TypeError: ``path`` is not a :class:`flexsim.path.Path`, or both or neither ways given.
+        TypeError: ``path`` is not a :class:`flexsim.motion.path.Path`, or both or neither ways
+        given.
         ValueError: bad points, a line out of reach."""
     line = start_tcp is not None or end_tcp is not None
     if path is not None and not isinstance(path, Path):
         raise TypeError(
-            f"path must be a flexsim.path.Path, got {type(path).__name__}; for a "
+            f"path must be a flexsim.motion.path.Path, got {type(path).__name__}; for a "
             "straight line give start_tcp= and end_tcp= (TCP points, m)"
         )
     if (path is None) == (not line):

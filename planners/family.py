@@ -30,14 +30,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.chain import ChainSpline, PlanChain
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline, PlanChain
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.cases import Case, cached_plan
 from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.rescale import Retimed, chain_trajectory, check_retimable, retime
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory
 
 __all__ = ["FAMILY_STEP", "PlanFamily", "check_family_motion", "motion_family", "neighbours"]
 

@@ -2,7 +2,7 @@
 
 One SX function of a grid point (all bounds), its exact sparse Jacobian and the Hessian of
 lambda^T g are code-generated and compiled once per problem kind and model
-(:mod:`flexsim.planners.points`, cached on disk by :mod:`flexsim.codegen`); the NLP's sparse
+(:mod:`flexsim.planners.points`, cached on disk by :mod:`flexsim.codegen.library`); the NLP's sparse
 Jacobian and Lagrangian Hessian are constant linear maps of these per-point blocks
 (``sum_k P_k^T H_k P_k`` with the constant map P from the decision vector to the point inputs,
 :mod:`flexsim.planners.assembly`) and handed to IPOPT through nlpsol's ``jac_g``, ``hess_lag``

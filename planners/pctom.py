@@ -2,7 +2,7 @@
 
 State (sigma, dsigma, ddsigma, sigma''') of the chain (28), control sigma'''' piecewise constant,
 free final time t_e. q_A(sigma) and its time derivatives follow from the IK and the chain rule
-of eq. (24) (:attr:`flexsim.path.Path.joint_chain`); q_M, dq_M, Q_M, Q_A and dQ_A from the
+of eq. (24) (:attr:`flexsim.motion.path.Path.joint_chain`); q_M, dq_M, Q_M, Q_A and dQ_A from the
 flatness maps (15)-(16). Bounds |Q_M|, |dq_M|, |q_A'''| always; |Q_A|, |dQ_A| with
 ``elastic_limits`` (the paper's additional constraints); dsigma >= 0.
 """
@@ -14,7 +14,8 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from flexsim.path import Path
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
 from flexsim.planners.bounds import bound_names, minimal_polynomial_duration, plan_limits
 from flexsim.planners.endpoints import pctom_path
 from flexsim.planners.polynomial import PathPolynomial
@@ -23,7 +24,6 @@ from flexsim.planners.problems import pctom_problem
 from flexsim.planners.results import PlanResult, make_result
 from flexsim.planners.solve import usable_warm_start
 from flexsim.planners.stages import solve_refined
-from flexsim.reduced import ReducedModel
 
 __all__ = ["pctom_problem", "plan_pctom"]
 

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.errors import InputError
-from flexsim.trajectory import Trajectory
+from flexsim.infra.errors import InputError
+from flexsim.motion.trajectory import Trajectory
 
 __all__ = ["PLAN_KINDS", "PlanMeta"]
 

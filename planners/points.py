@@ -6,11 +6,12 @@ the control of the interval before); its rows are the bounded quantities of eqs.
 (Q_M,motor, dq_M, d3q_A, Q_A, dQ_A from the flatness maps (15)-(16)), the second derivative
 d2Q_A/dt2 (a bound the paper does not have, for plans that must not switch dQ_A abruptly), in a
 library built for it the tube corners' bending moments M_in +- M_out of eq. (34')
-(:mod:`flexsim.stress`, at the root of each beam), the problem's extra rows, and the two
+(:mod:`flexsim.model.stress`, at the root of each beam), the problem's extra rows, and the two
 quantities that depend on the control, Q_M,motor and d2Q_A, on
 the left side of a node. One library per problem kind and model, cached on
 disk under a key of the source of this module and of :mod:`flexsim.planners.problems` with
-everything they import (:func:`flexsim.codegen.source_closure`), so work on the NLP around it
+everything they import (:func:`flexsim.codegen.library.source_closure`), so work on the NLP around
+it
 (:mod:`flexsim.planners.transcription`, :mod:`flexsim.planners.nlp`) recompiles nothing.
 """
 
@@ -26,8 +27,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.codegen import cached_library, source_digest
-from flexsim.reduced import ReducedModel
+from flexsim.codegen.library import cached_library, source_digest
+from flexsim.model.reduced import ReducedModel
 
 if TYPE_CHECKING:
     from flexsim.planners.problem import TimeOptimalProblem
@@ -85,7 +86,7 @@ def limits_of(limits: Mapping[str, FloatArray], names: Sequence[str]) -> FloatAr
 class PointType:
     """One constraint function of a grid point and its exact derivatives, all (6 d + 1) inputs
     u = (s_0..s_4, T, s_4 left) in one vector and the parameters theta: the payload (2,) of
-    :data:`flexsim.reduced.PAYLOAD_KEYS`, then the problem's ``param`` (a line's end points):
+    :data:`flexsim.model.reduced.PAYLOAD_KEYS`, then the problem's ``param`` (a line's end points):
     g(u, theta), J(u, theta) = dg/du, H(u, theta, lam) = d^2 (lam^T g) / du^2 (theta is the
     NLP's parameter: a new payload or a new motion compiles nothing). The
     rows (:func:`point_rows`) are the bounded quantities ``names`` (:data:`BOUND_NAMES`, the

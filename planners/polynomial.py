@@ -18,10 +18,10 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.errors import InputError
-from flexsim.path import Path
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, sample_trajectory
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
+from flexsim.motion.trajectory import Trajectory, sample_trajectory
 
 __all__ = ["PathPolynomial", "polynomial_trajectory", "rest_to_rest_polynomial"]
 
@@ -42,7 +42,8 @@ def rest_to_rest_polynomial(degree: int = 9) -> Polynomial:
 
 @dataclass(frozen=True)
 class PathPolynomial:
-    """sigma(t) = s(t / T) along ``path``: a :class:`~flexsim.trajectory.FlatOutputSource`."""
+    """sigma(t) = s(t / T) along ``path``: a
+    :class:`~flexsim.motion.trajectory.FlatOutputSource`."""
 
     path: Path
     duration: float

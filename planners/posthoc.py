@@ -1,6 +1,7 @@
 """Post-hoc input shaping of a solved plan: the practitioner's baseline.
 
-A plan is shaped after it was made (:mod:`flexsim.shaping`): a PCTOM plan in its path parameter
+A plan is shaped after it was made (:mod:`flexsim.motion.shaping`): a PCTOM plan in its path
+parameter
 (sigma(t) shaped, so the TCP stays on the path), a PTPTOM plan in its link angles. Nothing
 re-checks the bounds during shaping; :func:`shape_plan` reports by how much the shaped
 trajectory exceeds each of them (the reason :func:`flexsim.planners.stages.solve_shaped` plans the
@@ -15,17 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.shaping import ShapedChain, Shaper
+from flexsim.motion.trajectory import Trajectory, sample_trajectory
 from flexsim.planners.bounds import dense_check, plan_limits
 from flexsim.planners.results import PlanResult
-from flexsim.reduced import ReducedModel
-from flexsim.shaping import ShapedChain, Shaper
-from flexsim.trajectory import Trajectory, sample_trajectory
 
 __all__ = ["ShapedPlanSource", "shape_plan"]
 
 
 class ShapedPlanSource:
-    """A solved plan's chain shaped, as a :class:`~flexsim.trajectory.FlatOutputSource`."""
+    """A solved plan's chain shaped, as a :class:`~flexsim.motion.trajectory.FlatOutputSource`."""
 
     def __init__(self, result: PlanResult, shaper: Shaper) -> None:
         self.result = result

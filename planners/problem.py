@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.errors import InfeasibleProblemError, InputError, PlanningError
+from flexsim.infra.errors import InfeasibleProblemError, InputError, PlanningError
+from flexsim.motion.shaping import Shaper
 from flexsim.planners.points import BOUND_NAMES, CORNER
 from flexsim.planners.polynomial import rest_to_rest_polynomial
-from flexsim.shaping import Shaper
 
 __all__ = [
     "MAX_N",
@@ -168,13 +168,13 @@ class PlannerOptions:
         limits: bounds that replace the parameter file's for this plan, name -> one value for
             every axis or three (:data:`BOUND_NAMES`; ``ddQ_A``, the bound on d2Q_A/dt2, has no
             value in the parameter file and is used only when given here), and the tube
-            corners' bound of eq. (34') (:mod:`flexsim.stress`, none unless given): as
+            corners' bound of eq. (34') (:mod:`flexsim.model.stress`, none unless given): as
             ``sigma_corner``, a fraction of sigma_max (eq. 35), or as ``M_corner``, the bound on
             |M_in| + |M_out| at each beam's root [N m].
         wall_tolerance: ``sigma_corner`` holds for a wall this fraction thinner than the
             parameter file's (the section modulus of the thinnest wall).
         shaper: the plan is the trajectory the robot receives after this input shaper
-            (:mod:`flexsim.shaping`): every bound holds on the shaped trajectory; see
+            (:mod:`flexsim.motion.shaping`): every bound holds on the shaped trajectory; see
             :func:`solve_shaped`. None: no shaping.
         ipopt: further IPOPT options (override the defaults).
         solver: "ipopt" (IPOPT with MUMPS, the reference) or "fatrop" (FATROP on the NLP laid

@@ -1,7 +1,8 @@
 """The two time-optimal problems as chains (what their constraint rows are built from).
 
 * PCTOM (eq. 29): the chain (28) of the path coordinate sigma (d = 1), q_A(sigma) and its time
-  derivatives by the IK and the chain rule of eq. (24) (:attr:`flexsim.path.Path.joint_chain`),
+  derivatives by the IK and the chain rule of eq. (24)
+  (:attr:`flexsim.motion.path.Path.joint_chain`),
   and dsigma >= 0;
 * PTPTOM (eq. 31): the chain (30) of the link angles q_A themselves (d = 3), rest to rest.
 
@@ -17,8 +18,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from flexsim.errors import InputError
-from flexsim.path import Path
+from flexsim.infra.errors import InputError
+from flexsim.motion.path import Path
 from flexsim.planners.problem import POLY_SCALE, TimeOptimalProblem, polynomial_guess
 
 __all__ = ["pctom_problem", "ptptom_problem"]

@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from flexsim.model.reduced import ReducedModel
 from flexsim.planners.bounds import bound_names, minimal_polynomial_duration, plan_limits
 from flexsim.planners.endpoints import joint_ends
 from flexsim.planners.problem import PlannerOptions
@@ -20,7 +21,6 @@ from flexsim.planners.problems import ptptom_problem
 from flexsim.planners.results import PlanResult, make_result
 from flexsim.planners.solve import usable_warm_start
 from flexsim.planners.stages import solve_refined
-from flexsim.reduced import ReducedModel
 
 __all__ = ["plan_ptptom", "ptptom_problem"]
 

@@ -21,17 +21,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.chain import ChainSpline, PlanChain
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline, PlanChain
+from flexsim.motion.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
 from flexsim.planners.bounds import dense_check, excess_pct
 from flexsim.planners.plan_meta import PlanMeta
 from flexsim.planners.points import BOUND_NAMES, ELASTIC
 from flexsim.planners.problem import InfeasibleProblemError
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, sample_trajectory, trajectory_from_samples
 
 if TYPE_CHECKING:
-    from flexsim.kinematics import Kinematics
+    from flexsim.model.kinematics import Kinematics
 
 __all__ = ["Retimed", "chain_trajectory", "check_retimable", "retime", "retimed_trajectory"]
 

@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.chain import ChainSpline, PlanChain
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline, PlanChain
+from flexsim.motion.trajectory import Trajectory, sample_trajectory
 from flexsim.planners.bounds import dense_check, plan_limits
 from flexsim.planners.problem import PlannerOptions, TimeOptimalProblem
 from flexsim.planners.solveinfo import SolveInfo
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, sample_trajectory
 
 __all__ = ["PlanResult", "SplineSource", "chattering", "make_result"]
 
@@ -70,7 +70,7 @@ class PlanResult:
 
 
 class SplineSource:
-    """A solved chain as a :class:`~flexsim.trajectory.FlatOutputSource`."""
+    """A solved chain as a :class:`~flexsim.motion.trajectory.FlatOutputSource`."""
 
     def __init__(
         self, spline: ChainSpline, problem: TimeOptimalProblem, meta: dict[str, Any]

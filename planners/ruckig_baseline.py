@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from flexsim._exports import require
-from flexsim.errors import InputError
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, trajectory_from_samples
+from flexsim.infra.errors import InputError
+from flexsim.infra.exports import require
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.trajectory import Trajectory, trajectory_from_samples
 
 __all__ = ["ruckig_trajectory"]
 

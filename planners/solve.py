@@ -22,7 +22,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.chain import ChainSpline
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline
 from flexsim.planners.bounds import bound_names, plan_limits
 from flexsim.planners.nlp import fatrop_solver, nlp_solver
 from flexsim.planners.points import CORNER, PointType, point_type_for
@@ -36,7 +37,6 @@ from flexsim.planners.results import PlanResult
 from flexsim.planners.solveinfo import SolveInfo
 from flexsim.planners.stagewise import StageLayout, stage_layout
 from flexsim.planners.transcription import Grid, describe_row, row_bounds, row_values
-from flexsim.reduced import ReducedModel
 
 __all__ = ["solve", "usable_warm_start"]
 

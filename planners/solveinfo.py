@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from flexsim.chain import ChainSpline
+from flexsim.motion.chain import ChainSpline
 from flexsim.planners.problem import SolveStatus
 
 __all__ = ["SolveInfo"]

@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from flexsim.chain import ChainSpline
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline
+from flexsim.motion.shaping import Shaper
 from flexsim.planners.problem import PlannerOptions, TimeOptimalProblem
 from flexsim.planners.results import PlanResult
 from flexsim.planners.solve import solve
 from flexsim.planners.solveinfo import SolveInfo
-from flexsim.reduced import ReducedModel
-from flexsim.shaping import Shaper
 
 __all__ = [
     "SHAPER_FREQUENCY_TOLERANCE",

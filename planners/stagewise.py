@@ -34,8 +34,8 @@ import numpy as np
 import scipy.sparse
 from numpy.typing import NDArray
 
-from flexsim.chain import chain_matrices
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.motion.chain import chain_matrices
 from flexsim.planners.transcription import Grid, Rows
 
 __all__ = ["StageIndex", "StageLayout", "stage_layout"]

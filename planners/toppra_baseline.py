@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from flexsim._exports import require
-from flexsim.path import Path
+from flexsim.infra.exports import require
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
+from flexsim.motion.trajectory import Trajectory, trajectory_from_samples
 from flexsim.planners.bounds import excess_pct
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, trajectory_from_samples
 
 toppra = require("toppra", "baselines", "the TOPP-RA baseline")
 require("toppra.algorithm", "baselines", "the TOPP-RA baseline")

@@ -5,7 +5,7 @@ Both problems are written in normalised time tau = t / t_e in [0, 1], with the n
 derivatives s_j = x^(j) t_e^j and control v = x'''' t_e^4:
 
 * the dynamics become ``S_(k+1) = A S_k + B v_k`` with constant A, B (exact,
-  :mod:`flexsim.chain`): linear equality constraints, independent of t_e;
+  :mod:`flexsim.motion.chain`): linear equality constraints, independent of t_e;
 * t_e enters only the path constraints, through x^(j) = s_j / t_e^j;
 * every decision variable is scaled by the magnitude of the degree-9 reference (unscaled, IPOPT
   needed 400-2,000 iterations and stopped up to 5 % off; scaled, 23-76).
@@ -27,8 +27,8 @@ import numpy as np
 import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.chain import chain_matrices
-from flexsim.errors import InputError
+from flexsim.infra.errors import InputError
+from flexsim.motion.chain import chain_matrices
 from flexsim.planners import assembly
 from flexsim.planners.points import (
     BOUND_NAMES,

@@ -12,9 +12,9 @@ import pytest
 # that tiering set the variable themselves.
 os.environ.setdefault("FLEXSIM_CODEGEN_OPT", "0")
 
-from flexsim.params import RobotParams, load_params
-from flexsim.path import Path
-from flexsim.reduced import ReducedModel, build_reduced_model
+from flexsim.model.params import RobotParams, load_params
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path
 
 
 @pytest.fixture(scope="session")
@@ -34,10 +34,10 @@ def line(params: RobotParams) -> Path:
 
 @pytest.fixture
 def loaded_libraries(monkeypatch: pytest.MonkeyPatch) -> list[str]:
-    """The paths of the compiled libraries flexsim.codegen loads during a test, in order."""
+    """The paths of the compiled libraries flexsim.codegen.library loads during a test, in order."""
     import casadi as ca
 
-    from flexsim import codegen
+    from flexsim.codegen import library as codegen
 
     loaded: list[str] = []
     real_external = codegen.ca.external

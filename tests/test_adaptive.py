@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from flexsim.adaptive import AdaptOptions, PayloadAdapter
+from flexsim.analysis.metrics import residual_vibration
 from flexsim.controllers.laws import make_controller
 from flexsim.controllers.payload import (
     IdentificationError,
@@ -13,18 +14,17 @@ from flexsim.controllers.payload import (
     modulating_kernels,
     theta_terms,
 )
-from flexsim.loop_interface import SAMPLE
-from flexsim.metrics import residual_vibration
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.params import RobotParams, with_overrides
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import RobotParams, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.problem import InfeasibleProblemError, PlannerOptions
 from flexsim.planners.rescale import retime
-from flexsim.plants import MjcfPlant, ReducedPlant
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.runlog import RunLog
-from flexsim.sim import SensorNoise, SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.loop_interface import SAMPLE
+from flexsim.sim.plants import MjcfPlant, ReducedPlant
+from flexsim.sim.runlog import RunLog
+from flexsim.sim.simulation import SensorNoise, SimOptions, simulate
 
 T = 4e-4
 

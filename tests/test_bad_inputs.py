@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from flexsim.params import models_dir
-from flexsim.trajectory import Trajectory, TrajectoryFileError
+from flexsim.model.params import models_dir
+from flexsim.motion.trajectory import Trajectory, TrajectoryFileError
 
 DATA = Path(__file__).parent / "data" / "bad_inputs.toml"
 CASES = tomllib.loads(DATA.read_text())["case"]
@@ -189,6 +189,6 @@ def test_readers_never_unpickle(tmp_path: Path, good: dict[str, Path]) -> None:
     with pytest.raises(TrajectoryFileError, match="never unpickled"):
         Trajectory.load(tmp_path / "evil.npz")
     assert not marker.exists()
-    for mod in ("flexsim/files.py", "flexsim/trajectory.py", "flexsim/runlog.py"):
+    for mod in ("flexsim/infra/files.py", "flexsim/motion/trajectory.py", "flexsim/sim/runlog.py"):
         src = (Path(__file__).parent.parent / mod).read_text()
         assert not re.search(r"allow_pickle\s*=\s*True|pickle\.load", src), mod

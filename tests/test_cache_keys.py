@@ -1,5 +1,6 @@
 """The cache keys of compiled code and planned trajectories cover every source file they depend
-on (flexsim.codegen.source_closure): each module of the closure, its code edited in a temporary
+on (flexsim.codegen.library.source_closure): each module of the closure, its code edited in a
+temporary
 copy of the package, changes the key; a module outside it does not, nor a comment or docstring."""
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from flexsim import codegen
-from flexsim.codegen import source_closure, source_digest
+from flexsim.codegen import library as codegen
+from flexsim.codegen.library import source_closure, source_digest
 
 POINT_ROWS = ("flexsim.planners.points", "flexsim.planners.problems")
 PLANS = ("flexsim.planners.cases",)
@@ -43,16 +44,16 @@ def _rel(root: Path, files: list[Path]) -> set[str]:
 
 def test_closures_hold_what_the_cached_objects_are_built_from(tree: Path) -> None:
     rows = _rel(tree, source_closure(*POINT_ROWS, root=tree))
-    # the flatness map and the chain rule (flexsim.symbolic), the model and the path
+    # the flatness map and the chain rule (flexsim.model.symbolic), the model and the path
     for f in (
         "flexsim/__init__.py",
         "flexsim/planners/__init__.py",
-        "flexsim/symbolic.py",
-        "flexsim/reduced.py",
-        "flexsim/kinematics.py",
-        "flexsim/path.py",
-        "flexsim/params.py",
-        "flexsim/codegen.py",
+        "flexsim/model/symbolic.py",
+        "flexsim/model/reduced.py",
+        "flexsim/model/kinematics.py",
+        "flexsim/motion/path.py",
+        "flexsim/model/params.py",
+        "flexsim/codegen/library.py",
         "flexsim/planners/points.py",
         "flexsim/planners/problems.py",
     ):
@@ -66,7 +67,7 @@ def test_closures_hold_what_the_cached_objects_are_built_from(tree: Path) -> Non
         "flexsim/planners/solve.py",
         "flexsim/planners/stages.py",
         "flexsim/planners/transcription.py",
-        "flexsim/trajectory.py",
+        "flexsim/motion/trajectory.py",
     ):
         assert f in plans, f
     assert not any(f.startswith("flexsim/experiments/") for f in plans)

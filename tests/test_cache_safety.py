@@ -15,14 +15,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexsim import cache, codegen
-from flexsim.atomic import clean_stale
-from flexsim.cache import cache_dir, verify
+from flexsim.codegen import library as codegen
+from flexsim.infra import cache
+from flexsim.infra.atomic import clean_stale
+from flexsim.infra.cache import cache_dir, verify
 
 SCRIPT = """
 import logging
 import casadi as ca, numpy as np
-from flexsim.codegen import compile_function
+from flexsim.codegen.library import compile_function
 logging.basicConfig(level=logging.WARNING)  # a library user's script sees the warnings
 x = ca.SX.sym("x", 2)
 f = compile_function(ca.Function("{name}", [x], [ca.cos(x) * 2.0]))
@@ -92,7 +93,7 @@ def test_cache_folders_are_private_and_unsafe_ones_are_not_used(
     assert stat.S_IMODE((tmp_path / "c").stat().st_mode) == 0o700
     os.chmod(d, 0o777)  # anyone may write: its libraries could be anyone's code
     cache._private.cache_clear()
-    with caplog.at_level(logging.WARNING, logger="flexsim.cache"):
+    with caplog.at_level(logging.WARNING, logger="flexsim.infra.cache"):
         other = cache_dir("codegen")
     assert other != d and stat.S_IMODE(other.stat().st_mode) == 0o700
     assert "can be written by other users" in caplog.text
@@ -161,10 +162,10 @@ def test_a_library_without_its_checksum_is_not_loaded(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_damaged_plan_is_planned_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from flexsim.params import load_params
+    from flexsim.model.params import load_params
+    from flexsim.model.reduced import build_reduced_model
     from flexsim.planners.cases import cached_plan
     from flexsim.planners.problem import PlannerOptions
-    from flexsim.reduced import build_reduced_model
 
     monkeypatch.setenv("FLEXSIM_CACHE", str(tmp_path))
     model = build_reduced_model(load_params())
@@ -195,9 +196,9 @@ def test_a_damaged_plan_is_planned_again(tmp_path: Path, monkeypatch: pytest.Mon
 def test_stale_temporary_files_of_killed_runs_are_removed(tmp_path: Path) -> None:
     """Only what this package names as its temporary files: a user's files that look like
     temporary ones (a number before ``.part``, a hidden ``.tmp``) stay."""
-    import flexsim.atomic as atomic
-    from flexsim.atomic import temp_prefix
-    from flexsim.rerun_log import recording
+    import flexsim.infra.atomic as atomic
+    from flexsim.analysis.rerun_log import recording
+    from flexsim.infra.atomic import temp_prefix
 
     dead = 2**22 + 12345  # no such process
     left = [
@@ -268,7 +269,7 @@ def test_the_command_line_says_it_rebuilds_a_damaged_library(tmp_path: Path) -> 
 def test_a_full_disk_names_the_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import errno
 
-    from flexsim.atomic import atomic_write_text
+    from flexsim.infra.atomic import atomic_write_text
 
     def full(fd: int) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -285,7 +286,7 @@ def test_a_write_failure_undoes_the_journal_and_nothing_else(tmp_path: Path) -> 
     Ctrl-C keeps what was written (each file whole)."""
     import errno
 
-    from flexsim.atomic import atomic_write_text, undone_on_write_failure
+    from flexsim.infra.atomic import atomic_write_text, undone_on_write_failure
 
     out, elsewhere = tmp_path / "out", tmp_path / "elsewhere.txt"
     (out / "sub").mkdir(parents=True)

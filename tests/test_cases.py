@@ -9,12 +9,12 @@ from typing import Any
 import pytest
 
 import flexsim.planners.cases as cases
-from flexsim.params import with_overrides
-from flexsim.path import Path as FlexPath
+from flexsim.model.params import with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path as FlexPath
 from flexsim.planners.cases import Case, cache_key, cached_case_trajectory
 from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import PlannerOptions
-from flexsim.reduced import ReducedModel, build_reduced_model
 
 
 def test_case_names() -> None:

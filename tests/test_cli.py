@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexsim.trajectory import Trajectory
+from flexsim.motion.trajectory import Trajectory
 
 
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -166,7 +166,7 @@ def test_simulate(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     # the reduced plant's elbow sensor lacks the beam model's elbow offset that AC's torque
-    # reference predicts (flexsim.plants.ReducedPlant): measured 0.085 m/s^2 RMS here
+    # reference predicts (flexsim.sim.plants.ReducedPlant): measured 0.085 m/s^2 RMS here
     assert summary["rms_tcp_acc_error"] < 0.15
     assert summary["units"]["rms_tcp_acc_error"] == "m/s^2"
     # a 0.2 s hold is shorter than the residual window: no residual, but the stop error

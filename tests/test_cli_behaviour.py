@@ -25,7 +25,7 @@ from flexsim.cli.parser import (
     SOLVERS,
     build_parser,
 )
-from flexsim.params import models_dir
+from flexsim.model.params import models_dir
 
 
 def _cli(
@@ -44,8 +44,8 @@ def _cli(
 def test_parser_choices_are_the_librarys() -> None:
     from flexsim.controllers.laws import CONTROLLERS as LAWS
     from flexsim.experiments.registry import EXPERIMENTS as REGISTERED
+    from flexsim.motion.shaping import SHAPERS as SHAPES
     from flexsim.planners.problem import SOLVERS as NLP_SOLVERS
-    from flexsim.shaping import SHAPERS as SHAPES
 
     assert (CONTROLLERS, SHAPERS, EXPERIMENTS, SOLVERS) == (LAWS, SHAPES, REGISTERED, NLP_SOLVERS)
 
@@ -89,7 +89,7 @@ def test_global_options_after_the_command(tmp_path: Path) -> None:
 
 
 def test_plan_says_which_bounds_it_planned_with(tmp_path: Path) -> None:
-    from flexsim.trajectory import Trajectory
+    from flexsim.motion.trajectory import Trajectory
 
     out = tmp_path / "p.npz"
     for problem in ("pctom", "ptptom"):
@@ -102,7 +102,7 @@ def test_plan_says_which_bounds_it_planned_with(tmp_path: Path) -> None:
 
 
 def test_short_version_flag_and_a_quick_experiment(tmp_path: Path) -> None:
-    from flexsim.metrics import RESIDUAL_WINDOW
+    from flexsim.analysis.metrics import RESIDUAL_WINDOW
 
     res = _cli("-V")
     assert res.returncode == 0 and res.stdout.startswith("flexsim ")
@@ -427,7 +427,7 @@ def test_a_recording_that_hits_the_file_size_limit_ends_in_one_line(tmp_path: Pa
     Slow: the flush may wait that long."""
     import resource
 
-    from flexsim.rerun_log import FLUSH_TIMEOUT
+    from flexsim.analysis.rerun_log import FLUSH_TIMEOUT
 
     poly, out, rrd = tmp_path / "poly.npz", tmp_path / "run.npz", tmp_path / "run.rrd"
     assert _cli("plan", "poly", "--duration", "0.3", "--out", str(poly), "-q").returncode == 0
@@ -487,8 +487,8 @@ def test_a_figure_is_written_whole_or_not_at_all(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from flexsim import atomic
     from flexsim.experiments import common
+    from flexsim.infra import atomic
 
     real = atomic.atomic_write
 
@@ -508,11 +508,11 @@ def test_a_figure_is_written_whole_or_not_at_all(
 def test_every_option_rule_is_an_error_before_any_work(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Each rule of the one table the commands and the library share (flexsim.option_rules),
+    """Each rule of the one table the commands and the library share (flexsim.infra.option_rules),
     broken by its example command line: exit 2, one line naming the option and what it is for,
     and no output written."""
     from flexsim.cli import main
-    from flexsim.option_rules import RULES
+    from flexsim.infra.option_rules import RULES
 
     traj = tmp_path / "poly.npz"
     assert main(["plan", "poly", "--duration", "0.3", "--out", str(traj), "-q"]) == 0
@@ -564,8 +564,12 @@ def test_a_study_takes_a_wall_tolerance_for_its_mode_aware_cases(
 def test_exit_codes_follow_the_error_hierarchy() -> None:
     """Each error the library raises on purpose is a FlexsimError with its exit code, and still
     the built-in exception a caller catches; anything else is a bug (exit 1)."""
+    from flexsim.analysis.rerun_log import RecordingWriteError, ViewerUnavailableError
     from flexsim.cli import exit_code
-    from flexsim.errors import (
+    from flexsim.experiments.mismatch import StudyMismatchError
+    from flexsim.experiments.study_table import StudyTableError
+    from flexsim.experiments.workspace import WorkspaceMismatchError
+    from flexsim.infra.errors import (
         FlexsimError,
         InfeasibleProblemError,
         InputError,
@@ -573,15 +577,11 @@ def test_exit_codes_follow_the_error_hierarchy() -> None:
         PlanningError,
         SimulationUnstableError,
     )
-    from flexsim.experiments.mismatch import StudyMismatchError
-    from flexsim.experiments.study_table import StudyTableError
-    from flexsim.experiments.workspace import WorkspaceMismatchError
-    from flexsim.kinematics import UnreachableError
-    from flexsim.params import ParameterError
-    from flexsim.rerun_log import RecordingWriteError, ViewerUnavailableError
-    from flexsim.runlog import RunLogFileError
-    from flexsim.statics import EquilibriumError
-    from flexsim.trajectory import TrajectoryFileError
+    from flexsim.model.kinematics import UnreachableError
+    from flexsim.model.params import ParameterError
+    from flexsim.model.statics import EquilibriumError
+    from flexsim.motion.trajectory import TrajectoryFileError
+    from flexsim.sim.runlog import RunLogFileError
 
     inputs = (
         InputError,

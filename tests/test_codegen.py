@@ -1,5 +1,5 @@
 """Tiered compilation of large generated code: -O0 now, -O1 in a detached background job that
-later runs load (flexsim.codegen.compile_in_background)."""
+later runs load (flexsim.codegen.library.compile_in_background)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexsim import codegen
-from flexsim.cache import verify
+from flexsim.codegen import library as codegen
+from flexsim.infra.cache import verify
 
 
 def _tiny() -> ca.Function:

@@ -8,12 +8,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexsim.codegen import BoundFunction, compile_function
+from flexsim.codegen.library import BoundFunction, compile_function
 from flexsim.controllers.estimator import fit_lumped_masses
 from flexsim.controllers.filters import derivative_filter
 from flexsim.controllers.gains import axis_damping, design_gains
 from flexsim.controllers.laws import make_controller
-from flexsim.reduced import ReducedModel
+from flexsim.model.reduced import ReducedModel
 
 
 def test_derivative_filter_differentiates_with_the_stated_delay() -> None:
@@ -100,7 +100,7 @@ def test_bound_function_matches_a_plain_call() -> None:
 def test_codegen_optimisation_level_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     """FLEXSIM_CODEGEN_OPT raises the level of large generated code (the planners' point
     libraries); small code is always -O1; a bad value is named."""
-    from flexsim import codegen
+    from flexsim.codegen import library as codegen
 
     monkeypatch.delenv(codegen.OPT_ENV, raising=False)
     assert codegen._opt_level(10**6) == "-O0"
@@ -116,7 +116,7 @@ def test_cached_library_prefers_the_optimised_build(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, loaded_libraries: list[str]
 ) -> None:
     """A library built once with FLEXSIM_CODEGEN_OPT=1 is what later runs load."""
-    from flexsim import codegen
+    from flexsim.codegen import library as codegen
 
     monkeypatch.setenv("FLEXSIM_CACHE", str(tmp_path))
     x = ca.SX.sym("x", 2)

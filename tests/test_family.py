@@ -11,14 +11,14 @@ import pytest
 
 from flexsim.adaptive import AdaptOptions, PayloadAdapter
 from flexsim.controllers.laws import make_controller
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.bounds import dense_check
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.family import PlanFamily, check_family_motion, motion_family
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import ReducedPlant
-from flexsim.reduced import ReducedModel
-from flexsim.sim import SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.plants import ReducedPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 N = 50
 

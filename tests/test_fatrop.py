@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flexsim.motion.shaping import make_shaper
 from flexsim.planners import PlannerOptions
 from flexsim.planners.cases import Case, plan_case
 from flexsim.planners.problems import ptptom_problem
 from flexsim.planners.stagewise import stage_layout
 from flexsim.planners.transcription import Grid, row_bounds
-from flexsim.shaping import make_shaper
 
 
 def _layout(model, N=12):

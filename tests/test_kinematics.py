@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexsim.kinematics import Kinematics, UnreachableError
-from flexsim.params import RobotParams
+from flexsim.model.kinematics import Kinematics, UnreachableError
+from flexsim.model.params import RobotParams
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""The beams' quasi-static out-of-plane compliance (flexsim.lateral) against the MJCF robot."""
+"""The beams' quasi-static out-of-plane compliance (flexsim.model.lateral) against the MJCF
+robot."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from flexsim.identify import LOAD_ACCELERATION, _dalembert_load, _equilibrium
-from flexsim.lateral import elbow_offset, lateral_deflection, tcp_compliance
-from flexsim.mjcf import MjcfOptions, Robot, build_robot
-from flexsim.params import RobotParams, with_overrides
-from flexsim.reduced import ReducedModel
-from flexsim.statics import static_residual
+from flexsim.model.identify import LOAD_ACCELERATION, _dalembert_load, _equilibrium
+from flexsim.model.lateral import elbow_offset, lateral_deflection, tcp_compliance
+from flexsim.model.mjcf import MjcfOptions, Robot, build_robot
+from flexsim.model.params import RobotParams, with_overrides
+from flexsim.model.reduced import ReducedModel
+from flexsim.model.statics import static_residual
 
 #: poses (q_A2, q_A3) over the workspace: stretched, folded, raised, lowered
 POSES = [
@@ -34,7 +35,7 @@ def robot(params: RobotParams) -> Robot:
 
 def _mjcf_axis1_stiffness(robot: Robot, q_M: np.ndarray) -> float:
     """K11 of the MJCF robot under the d'Alembert load of a rigid axis-1 acceleration (motors
-    locked): gear torque over the TCP azimuth's change (flexsim.identify's load case)."""
+    locked): gear torque over the TCP azimuth's change (flexsim.model.identify's load case)."""
     m, d = robot.model, mujoco.MjData(robot.model)
     robot.set_pose(d, q_M)
     q0 = _equilibrium(robot, d, np.array(d.qpos))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexsim.metrics import (
+from flexsim.analysis.metrics import (
     case_metrics,
     dQ_A_true,
     max_abs,
@@ -17,8 +17,8 @@ from flexsim.metrics import (
     sigma_b_est,
     stop_error,
 )
-from flexsim.params import RobotParams
-from flexsim.runlog import RUN_FIELDS, RunLog
+from flexsim.model.params import RobotParams
+from flexsim.sim.runlog import RUN_FIELDS, RunLog
 
 DT = 4e-4
 

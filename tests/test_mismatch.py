@@ -17,7 +17,7 @@ from flexsim.experiments.mismatch import (
 )
 from flexsim.experiments.mismatch_report import analyse, report
 from flexsim.experiments.study_table import read_rows
-from flexsim.mjcf import SimulationUnstableError
+from flexsim.model.mjcf import SimulationUnstableError
 
 CONFIG = StudyConfig(samples=2, seed=3, cases=("pctom_elastic", "pctom_none"), grid=50)
 

@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from flexsim.identify import Identification, identify
-from flexsim.mjcf import (
+from flexsim.model.identify import Identification, identify
+from flexsim.model.mjcf import (
     ROTOR_BODY_MASS,
     MjcfOptions,
     Robot,
@@ -17,10 +17,10 @@ from flexsim.mjcf import (
     model_xml,
     simulate_passive,
 )
-from flexsim.params import ParameterError, RobotParams, load_params, models_dir
-from flexsim.reduced import build_reduced_model
-from flexsim.statics import solve_equilibrium
-from flexsim.validate import cantilever_roots, validate_beam
+from flexsim.model.params import ParameterError, RobotParams, load_params, models_dir
+from flexsim.model.reduced import build_reduced_model
+from flexsim.model.statics import solve_equilibrium
+from flexsim.model.validate import cantilever_roots, validate_beam
 
 
 @pytest.fixture(scope="module")

@@ -12,13 +12,13 @@ from flexsim.adaptive import AdaptOptions, PayloadAdapter, replan_mode_aware
 from flexsim.controllers.laws import make_controller
 from flexsim.mode_aware import end_pose_modes, mode_aware_options
 from flexsim.mode_aware_family import ModeAwareFamily, mode_aware_family, rule_options
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.bounds import dense_check
 from flexsim.planners.cases import cached_case_trajectory
 from flexsim.planners.problem import PlannerOptions
-from flexsim.plants import ReducedPlant
-from flexsim.reduced import ReducedModel
-from flexsim.sim import SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.plants import ReducedPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 N = 40
 STEP = 1.0  # kg: six plans, 0 ... 5 kg (the adaptive run's default is 0.5 kg)

@@ -1,4 +1,4 @@
-"""Modal analysis (flexsim.modes): a clamped beam against Euler-Bernoulli, and the linearised
+"""Modal analysis (flexsim.sim.modes): a clamped beam against Euler-Bernoulli, and the linearised
 closed loop against the continuous free-motor modes."""
 
 from __future__ import annotations
@@ -9,8 +9,11 @@ import pytest
 
 from flexsim.controllers.gains import Gains
 from flexsim.controllers.laws import make_controller
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.modes import (
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import RobotParams
+from flexsim.model.reduced import ReducedModel
+from flexsim.model.validate import build_clamped_beam, cantilever_roots
+from flexsim.sim.modes import (
     closed_loop_modes,
     linear_modes,
     locked_modes,
@@ -19,9 +22,6 @@ from flexsim.modes import (
     rest_pose,
     tcp_jacobian,
 )
-from flexsim.params import RobotParams
-from flexsim.reduced import ReducedModel
-from flexsim.validate import build_clamped_beam, cantilever_roots
 
 
 def test_clamped_beam_modes(params: RobotParams) -> None:

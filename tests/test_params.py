@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexsim.params import (
+from flexsim.model.params import (
     DEFAULT_PARAMS_PATH,
     SCHEMA,
     ParameterError,

@@ -8,14 +8,14 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from flexsim.chain import ChainSpline, PlanChain
-from flexsim.path import Path
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.chain import ChainSpline, PlanChain
+from flexsim.motion.path import Path
+from flexsim.motion.trajectory import Trajectory, TrajectoryFileError
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.ptptom import plan_ptptom
 from flexsim.planners.results import PlanResult, SplineSource
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import Trajectory, TrajectoryFileError
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexsim.chain import ChainSpline
-from flexsim.errors import InputError
-from flexsim.params import RobotParams, with_overrides
-from flexsim.path import Path
+from flexsim.infra.errors import InputError
+from flexsim.model.params import RobotParams, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.chain import ChainSpline
+from flexsim.motion.path import Path
 from flexsim.planners import points, solve, transcription
 from flexsim.planners.bounds import plan_limits
 from flexsim.planners.pctom import pctom_problem, plan_pctom
@@ -28,7 +29,6 @@ from flexsim.planners.problem import (
 from flexsim.planners.ptptom import plan_ptptom, ptptom_problem
 from flexsim.planners.results import PlanResult, chattering
 from flexsim.planners.toppra_baseline import plan_toppra
-from flexsim.reduced import ReducedModel, build_reduced_model
 
 N_FAST = 50  # the fast suite's grid; the default N runs in the slow tests
 
@@ -444,8 +444,8 @@ def test_the_ends_of_a_motion_are_said_explicitly(model: ReducedModel) -> None:
     """PTPTOM's ends as TCP points plan exactly the motion of their IK's link angles; an end
     given both ways or not at all, options in the end points' place, a PCTOM path that is not
     a Path: each a TypeError naming what to give; a point out of reach names itself."""
-    from flexsim.kinematics import UnreachableError
-    from flexsim.path import Path
+    from flexsim.model.kinematics import UnreachableError
+    from flexsim.motion.path import Path
 
     opts = PlannerOptions(N=20)
     a, b = np.array([1.3, -0.3, -0.4]), np.array([1.2, 0.8, 0.4])
@@ -466,7 +466,7 @@ def test_the_ends_of_a_motion_are_said_explicitly(model: ReducedModel) -> None:
         plan_ptptom(model, opts, start_tcp=[5.0, 0.0, 0.0], end_tcp=b)
     line = plan_pctom(model, options=opts, start_tcp=a, end_tcp=b)
     assert line.t_e == plan_pctom(model, Path.line(a, b, model.kinematics), opts).t_e
-    with pytest.raises(TypeError, match=r"path must be a flexsim.path.Path, got ndarray"):
+    with pytest.raises(TypeError, match=r"path must be a flexsim.motion.path.Path, got ndarray"):
         plan_pctom(model, a, opts)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="got both a path and TCP points"):
         plan_pctom(model, Path.line(a, b, model.kinematics), opts, start_tcp=a, end_tcp=b)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexsim.params import RobotParams, with_overrides
-from flexsim.path import Path
+from flexsim.model.params import RobotParams, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path
 from flexsim.planners.polynomial import PathPolynomial
-from flexsim.reduced import ReducedModel, build_reduced_model
 
 T_REF = 1.05  # the paper's figure-6 reference duration [s]
 
@@ -73,7 +73,8 @@ def test_static_state_is_an_equilibrium(model: ReducedModel) -> None:
 
 def test_energy_conserved_without_input(params: RobotParams) -> None:
     """The paper's lumped model (eq. 14 with one K) conserves its energy; with the beams'
-    quasi-static out-of-plane deflection (flexsim.lateral) the model has no potential for it."""
+    quasi-static out-of-plane deflection (flexsim.model.lateral) the model has no potential for
+    it."""
     lumped = with_overrides(params, {"reduced.beam_compliance": False})
     model = build_reduced_model(lumped)  # friction is zero in the default file
     q0 = np.array([0.2, 0.3, -1.0])

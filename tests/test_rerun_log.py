@@ -11,16 +11,16 @@ from pathlib import Path
 
 import pytest
 
+from flexsim.analysis.rerun_log import _colour, record_runs, write_rrd
 from flexsim.controllers.laws import make_controller
-from flexsim.mjcf import MjcfOptions, build_robot
-from flexsim.params import RobotParams
-from flexsim.path import Path as FlexPath
+from flexsim.model.mjcf import MjcfOptions, build_robot
+from flexsim.model.params import RobotParams
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path as FlexPath
 from flexsim.planners.polynomial import polynomial_trajectory
-from flexsim.plants import MjcfPlant, ReducedPlant
-from flexsim.reduced import ReducedModel
-from flexsim.rerun_log import _colour, record_runs, write_rrd
-from flexsim.runlog import RunLog
-from flexsim.sim import SimOptions, simulate
+from flexsim.sim.plants import MjcfPlant, ReducedPlant
+from flexsim.sim.runlog import RunLog
+from flexsim.sim.simulation import SimOptions, simulate
 
 
 def _rerun(*args: str) -> subprocess.CompletedProcess[str]:

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexsim.params import ParameterError, RobotParams
-from flexsim.sampling import Perturbation, apply_sample, latin_hypercube, load_spec
+from flexsim.model.params import ParameterError, RobotParams
+from flexsim.model.sampling import Perturbation, apply_sample, latin_hypercube, load_spec
 
 
 def test_default_spec_lists_the_seven_parameters_and_their_ranges() -> None:

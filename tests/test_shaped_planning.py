@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 from flexsim.cli import main
-from flexsim.params import RobotParams
-from flexsim.path import Path
+from flexsim.model.params import RobotParams
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
+from flexsim.motion.shaping import ShapedChain, Shaper, make_shaper, residual_ratio
 from flexsim.planners.pctom import plan_pctom
 from flexsim.planners.posthoc import shape_plan
 from flexsim.planners.problem import PlannerOptions, check_limits
 from flexsim.planners.ptptom import plan_ptptom
 from flexsim.planners.results import PlanResult
 from flexsim.planners.ruckig_baseline import ruckig_trajectory
-from flexsim.reduced import ReducedModel
-from flexsim.shaping import ShapedChain, Shaper, make_shaper, residual_ratio
 
 N_FAST = 50
 SHAPER = make_shaper("zvd", 13.95, 0.077)

@@ -1,4 +1,4 @@
-"""Input shapers (flexsim.shaping): known analytic answers on a linear oscillator."""
+"""Input shapers (flexsim.motion.shaping): known analytic answers on a linear oscillator."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from flexsim.chain import ChainSpline
-from flexsim.shaping import ShapedChain, Shaper, insensitivity, make_shaper, residual_ratio
+from flexsim.motion.chain import ChainSpline
+from flexsim.motion.shaping import ShapedChain, Shaper, insensitivity, make_shaper, residual_ratio
 
 
 def _residual_amplitude(f_hz: float, zeta: float, shaper: Shaper, *, t_move: float) -> float:

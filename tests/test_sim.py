@@ -12,24 +12,24 @@ import mujoco
 import numpy as np
 import pytest
 
+from flexsim.analysis.rerun_log import write_rrd
 from flexsim.controllers.laws import ControlLaw, make_controller
-from flexsim.errors import InputError
-from flexsim.handover import Adaptation, AdaptationRecord
-from flexsim.mjcf import (
+from flexsim.infra.errors import InputError
+from flexsim.model.mjcf import (
     MjcfOptions,
     SimulationUnstableError,
     build_robot,
     single_factorization_model,
 )
-from flexsim.params import RobotParams, with_overrides
-from flexsim.path import Path as FlexPath
+from flexsim.model.params import RobotParams, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.path import Path as FlexPath
+from flexsim.motion.trajectory import Trajectory
 from flexsim.planners.polynomial import polynomial_trajectory
-from flexsim.plants import MjcfPlant, ReducedPlant
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.rerun_log import write_rrd
-from flexsim.runlog import RunLog, RunLogFileError
-from flexsim.sim import SensorNoise, SimOptions, simulate
-from flexsim.trajectory import Trajectory
+from flexsim.sim.handover import Adaptation, AdaptationRecord
+from flexsim.sim.plants import MjcfPlant, ReducedPlant
+from flexsim.sim.runlog import RunLog, RunLogFileError
+from flexsim.sim.simulation import SensorNoise, SimOptions, simulate
 
 
 def _rms(e: np.ndarray) -> float:
@@ -179,7 +179,7 @@ def test_unstable_run_names_time_and_joint(
 def test_compiled_loop_equals_the_python_loop(
     robot, model: ReducedModel, fig6: Trajectory, controller: str, options: dict
 ) -> None:  # type: ignore[no-untyped-def]
-    """flexsim.fastloop runs the same operations in the same order: bit-identical logs."""
+    """flexsim.sim.fastloop runs the same operations in the same order: bit-identical logs."""
     law = make_controller(controller, model)
     opts = [SimOptions(hold=0.2, settle=0.05, compiled_loop=c, **options) for c in (True, False)]
     runs = [simulate(MjcfPlant(robot), law, fig6, o) for o in opts]
@@ -194,7 +194,7 @@ def test_compiled_loop_equals_the_python_loop(
 @dataclasses.dataclass(frozen=True)
 class _StiffenedGains:
     """A test adapter: after 20 ms of the settle phase the same trajectory with the motor
-    gains doubled, blended in over 10 ms (the rows :mod:`flexsim.handover` gives the loop)."""
+    gains doubled, blended in over 10 ms (the rows :mod:`flexsim.sim.handover` gives the loop)."""
 
     law: ControlLaw
     trajectory: Trajectory
@@ -329,7 +329,7 @@ def test_run_log_roundtrip_and_rrd(
 def test_compiled_loop_rejects_a_function_that_is_not_a_controller_step() -> None:
     import casadi as ca
 
-    from flexsim.fastloop import _build_library
+    from flexsim.sim.fastloop import _build_library
 
     x = ca.SX.sym("x", 3)
     with pytest.raises(ValueError, match=r"not a controller step.*inputs \[3\]"):

@@ -1,4 +1,4 @@
-"""The beams' section moments and the tube-corner stress of eq. (34') (flexsim.stress) against
+"""The beams' section moments and the tube-corner stress of eq. (34') (flexsim.model.stress) against
 eq. (13) and the MJCF robot, and the planners' corner bound."""
 
 from __future__ import annotations
@@ -10,20 +10,20 @@ import pytest
 import scipy.signal
 
 from flexsim.controllers.laws import make_controller
-from flexsim.identify import LOAD_ACCELERATION, _dalembert_load, _equilibrium
-from flexsim.mjcf import MjcfOptions, Robot, build_robot
-from flexsim.params import RobotParams
-from flexsim.path import Path
+from flexsim.model.identify import LOAD_ACCELERATION, _dalembert_load, _equilibrium
+from flexsim.model.mjcf import MjcfOptions, Robot, build_robot
+from flexsim.model.params import RobotParams
+from flexsim.model.reduced import ReducedModel
+from flexsim.model.stress import section_moments, thin_wall_section_modulus
+from flexsim.motion.path import Path
 from flexsim.planners.bounds import dense_check, plan_limits
 from flexsim.planners.cases import plan_case
 from flexsim.planners.points import CORNER, point_type_for
 from flexsim.planners.polynomial import polynomial_trajectory
 from flexsim.planners.problem import PlannerOptions
 from flexsim.planners.problems import ptptom_problem
-from flexsim.plants import MjcfPlant
-from flexsim.reduced import ReducedModel
-from flexsim.sim import SimOptions, simulate
-from flexsim.stress import section_moments, thin_wall_section_modulus
+from flexsim.sim.plants import MjcfPlant
+from flexsim.sim.simulation import SimOptions, simulate
 
 #: link angles over the workspace: stretched, folded, raised, lowered
 POSES = [(0.2, -0.3, -0.7), (0.2, 0.5, -1.0), (-0.4, 1.06, -0.4), (0.6, 0.0, -1.5)]

@@ -19,8 +19,8 @@ from flexsim.experiments import mismatch
 from flexsim.experiments.mismatch import StudyConfig, StudyMismatchError, run_study
 from flexsim.experiments.study_exec import check_connect_timeout, check_scheduler, execute
 from flexsim.experiments.study_table import StudyTableError, read_rows
-from flexsim.params import ParameterError, load_params
-from flexsim.sampling import Perturbation
+from flexsim.model.params import ParameterError, load_params
+from flexsim.model.sampling import Perturbation
 
 CONFIG = StudyConfig(samples=2, seed=3, cases=("ptptom_elastic",), grid=30, hold=0.55)
 

@@ -7,15 +7,15 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from flexsim.kinematics import UnreachableError
-from flexsim.path import Path
+from flexsim.model.kinematics import UnreachableError
+from flexsim.model.reduced import ReducedModel
+from flexsim.motion.path import Path
+from flexsim.motion.trajectory import REQUIRED_FIELDS, Trajectory, TrajectoryFileError
 from flexsim.planners.polynomial import (
     PathPolynomial,
     polynomial_trajectory,
     rest_to_rest_polynomial,
 )
-from flexsim.reduced import ReducedModel
-from flexsim.trajectory import REQUIRED_FIELDS, Trajectory, TrajectoryFileError
 
 
 def test_rest_to_rest_polynomial_boundary_conditions() -> None:
@@ -98,7 +98,7 @@ def test_unreachable_path_names_sigma(line: Path) -> None:
 
 
 def test_atomic_write_leaves_no_partial_file(tmp_path: FsPath) -> None:
-    from flexsim.atomic import atomic_write
+    from flexsim.infra.atomic import atomic_write
 
     target = tmp_path / "out.npz"
     target.write_bytes(b"old")

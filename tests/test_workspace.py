@@ -19,9 +19,9 @@ from flexsim.experiments.workspace import (
     run_workspace,
 )
 from flexsim.experiments.workspace_report import analyse, report
-from flexsim.kinematics import Kinematics
-from flexsim.params import RobotParams
-from flexsim.workspace import Region, sample_motions
+from flexsim.model.kinematics import Kinematics
+from flexsim.model.params import RobotParams
+from flexsim.motion.workspace import Region, sample_motions
 
 CONFIG = WorkspaceConfig(motions=2, seed=5, grid=30)
 

@@ -46,10 +46,10 @@ def _cut(message: str) -> str:
 
 
 def exit_code(error: BaseException) -> int:
-    """The exit code of an error a command raised: a :class:`flexsim.errors.FlexsimError`'s
+    """The exit code of an error a command raised: a :class:`flexsim.infra.errors.FlexsimError`'s
     own, 2 for a file the system could not read or write (OSError), else 1: a bug, whose
     traceback ``-v`` prints (a ValueError from deep inside numpy is not the user's input)."""
-    from flexsim.errors import FlexsimError
+    from flexsim.infra.errors import FlexsimError
 
     if isinstance(error, FlexsimError):
         return int(error.exit_code)
@@ -59,7 +59,7 @@ def exit_code(error: BaseException) -> int:
 
 
 def _version() -> str:
-    from flexsim.provenance import provenance
+    from flexsim.infra.provenance import provenance
 
     p = provenance()
     deps = ", ".join(f"{k} {v}" for k, v in p["dependencies"].items() if v)
@@ -133,7 +133,7 @@ def main(argv: Sequence[str] | None = None, *, _last: bool = False) -> int:
             )
         else:
             print(f"flexsim: error: {_cut(str(e))}", file=sys.stderr)
-        rerun_log = sys.modules.get("flexsim.rerun_log")
+        rerun_log = sys.modules.get("flexsim.analysis.rerun_log")
         if _last and rerun_log is not None and isinstance(e, rerun_log.RecordingWriteError):
             # the recording's stream, its file writer dead, would hang when dropped and at
             # exit (rerun-sdk 0.46.1): the program ends here, its outputs already removed

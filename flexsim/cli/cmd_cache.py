@@ -1,4 +1,4 @@
-"""``flexsim cache info|clear``: the compiled-code and plan caches (:mod:`flexsim.codegen`,
+"""``flexsim cache info|clear``: the compiled-code and plan caches (:mod:`flexsim.codegen.library`,
 :mod:`flexsim.planners.cases`) and the background compile, if one runs.
 
 Both act on the cache folder itself (``$FLEXSIM_CACHE`` or the default), also when it is unsafe
@@ -13,10 +13,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flexsim.atomic import pid_alive
-from flexsim.cache import cache_root, unsafe_reason
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
+from flexsim.infra.atomic import pid_alive
+from flexsim.infra.cache import cache_root, unsafe_reason
 
 __all__ = ["background_job", "clear", "info"]
 

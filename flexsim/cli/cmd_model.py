@@ -8,8 +8,8 @@ import sys
 
 from flexsim.cli.output import print_json, vec
 from flexsim.cli.report import Reporter
-from flexsim.mjcf import MjcfOptions
-from flexsim.params import format_value, load_params, parameter_table
+from flexsim.model.mjcf import MjcfOptions
+from flexsim.model.params import format_value, load_params, parameter_table
 
 __all__ = ["build", "identify", "mjcf_options", "params", "validate", "view"]
 
@@ -38,7 +38,7 @@ def params(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def build(args: argparse.Namespace, report: Reporter) -> int:
-    from flexsim.mjcf import write_model_xml
+    from flexsim.model.mjcf import write_model_xml
 
     out = write_model_xml(load_params(args.params), args.out, mjcf_options(args))
     print(f"wrote {out}")
@@ -46,7 +46,7 @@ def build(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def validate(args: argparse.Namespace, report: Reporter) -> int:
-    from flexsim.validate import validate_beam
+    from flexsim.model.validate import validate_beam
 
     rows = validate_beam(load_params(args.params), tuple(args.segments_list))
     if args.json:
@@ -62,8 +62,8 @@ def validate(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def identify(args: argparse.Namespace, report: Reporter) -> int:
-    from flexsim.identify import identify as run_identification
-    from flexsim.identify import write_reduced_toml
+    from flexsim.model.identify import identify as run_identification
+    from flexsim.model.identify import write_reduced_toml
 
     p = load_params(args.params, reduced_path=None)
     res = run_identification(p, options=mjcf_options(args))
@@ -109,7 +109,7 @@ def view(args: argparse.Namespace, report: Reporter) -> int:
         return 2
     import mujoco.viewer
 
-    from flexsim.mjcf import build_robot
+    from flexsim.model.mjcf import build_robot
 
     robot = build_robot(load_params(args.params), mjcf_options(args))
     mujoco.viewer.launch(robot.model)

@@ -10,17 +10,17 @@ from typing import Any
 
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
-from flexsim.errors import InputError
-from flexsim.files import check_output_file
-from flexsim.option_rules import check_options
-from flexsim.params import RobotParams, load_params, with_overrides
-from flexsim.reduced import ReducedModel, build_reduced_model
-from flexsim.shaping import Shaper
+from flexsim.infra.errors import InputError
+from flexsim.infra.files import check_output_file
+from flexsim.infra.option_rules import check_options
+from flexsim.model.params import RobotParams, load_params, with_overrides
+from flexsim.model.reduced import ReducedModel, build_reduced_model
+from flexsim.motion.shaping import Shaper
 
 __all__ = ["PLAN_UNITS", "plan_params", "poly", "table", "timeopt"]
 
 #: the longest reference polynomial (its samples: 400 s at the 400 us cycle is the limit of
-#: flexsim.trajectory.MAX_SAMPLES)
+#: flexsim.motion.trajectory.MAX_SAMPLES)
 MAX_DURATION = 400.0
 #: units of the plan summary's keys that carry none in their name
 PLAN_UNITS = {
@@ -58,7 +58,7 @@ def _where(params: RobotParams) -> dict[str, Any]:
 
 
 def poly(args: argparse.Namespace, report: Reporter) -> int:
-    from flexsim.path import Path as FlexPath
+    from flexsim.motion.path import Path as FlexPath
     from flexsim.planners.polynomial import PathPolynomial, polynomial_trajectory
 
     check_output_file(args.out, ".npz", "--out")
@@ -134,7 +134,7 @@ def _floats(text: str | None, what: str) -> list[float]:
 def _shaper(args: argparse.Namespace, model: ReducedModel) -> Shaper | None:
     """The shaper of ``--shaper`` / ``--shaper-freq`` / ``--shaper-damping``; without a
     frequency, the lightly damped closed-loop modes at the motion's end pose (AC law)."""
-    from flexsim.shaping import make_shaper
+    from flexsim.motion.shaping import make_shaper
 
     if args.shaper == "none":
         return None
@@ -206,9 +206,9 @@ def timeopt(args: argparse.Namespace, report: Reporter) -> int:
 
 
 def table(args: argparse.Namespace, report: Reporter) -> int:
+    from flexsim.infra.progress import steps
     from flexsim.planners.cases import PAPER, Case, plan_case
     from flexsim.planners.problem import PlannerOptions
-    from flexsim.progress import steps
 
     model = build_reduced_model(load_params(args.params))
     rows = {}

@@ -6,15 +6,16 @@ import argparse
 
 from flexsim.cli.output import print_json, vec
 from flexsim.cli.report import Reporter
-from flexsim.errors import InputError
-from flexsim.files import check_output_file
-from flexsim.option_rules import check_options
-from flexsim.params import load_params
-from flexsim.reduced import build_reduced_model
+from flexsim.infra.errors import InputError
+from flexsim.infra.files import check_output_file
+from flexsim.infra.option_rules import check_options
+from flexsim.model.params import load_params
+from flexsim.model.reduced import build_reduced_model
 
 __all__ = ["modes", "simulate"]
 
-# the plain names of flexsim.metrics with a units map, the convention of every command's JSON
+# the plain names of flexsim.analysis.metrics with a units map, the convention of every command's
+# JSON
 SIMULATE_UNITS = {
     "rms_tcp_acc_error": "m/s^2",
     "residual_vibration": "m/s^2",
@@ -31,9 +32,7 @@ SIMULATE_UNITS = {
 
 
 def simulate(args: argparse.Namespace, report: Reporter) -> int:
-    from flexsim.controllers.laws import make_controller
-    from flexsim.handover import AdaptationRecord
-    from flexsim.metrics import (
+    from flexsim.analysis.metrics import (
         RESIDUAL_WINDOW,
         max_abs,
         residual_axis_share,
@@ -42,12 +41,14 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         rms_tcp_acc_error,
         stop_error,
     )
-    from flexsim.mjcf import MjcfOptions, build_robot
-    from flexsim.plants import MjcfPlant, ReducedPlant
-    from flexsim.rerun_log import check_viewer, record_runs
-    from flexsim.sim import SensorNoise, SimOptions
-    from flexsim.sim import simulate as run_simulation
-    from flexsim.trajectory import Trajectory, TrajectoryFileError, check_trajectory
+    from flexsim.analysis.rerun_log import check_viewer, record_runs
+    from flexsim.controllers.laws import make_controller
+    from flexsim.model.mjcf import MjcfOptions, build_robot
+    from flexsim.motion.trajectory import Trajectory, TrajectoryFileError, check_trajectory
+    from flexsim.sim.handover import AdaptationRecord
+    from flexsim.sim.plants import MjcfPlant, ReducedPlant
+    from flexsim.sim.simulation import SensorNoise, SimOptions
+    from flexsim.sim.simulation import simulate as run_simulation
 
     # everything that could fail after minutes of simulation is checked first
     check_output_file(args.out, ".npz", "--out", inputs=[args.trajectory])
@@ -114,7 +115,7 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
         "controller": args.controller,
         "plant": args.plant,
         "payload": params.payload_mass if args.payload is None else args.payload,
-        # the definitions of flexsim.metrics, as in every summary (the maxima after the
+        # the definitions of flexsim.analysis.metrics, as in every summary (the maxima after the
         # settle phase, as case_metrics takes them)
         "rms_tcp_acc_error": rms_tcp_acc_error(run),
         "residual_vibration": residual_vibration(run) if held else None,
@@ -164,8 +165,8 @@ def simulate(args: argparse.Namespace, report: Reporter) -> int:
 
 def modes(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.controllers.laws import make_controller
-    from flexsim.mjcf import MjcfOptions, build_robot
-    from flexsim.modes import modes_along_path
+    from flexsim.model.mjcf import MjcfOptions, build_robot
+    from flexsim.sim.modes import modes_along_path
 
     if args.points < 1:
         raise InputError(f"--points must be >= 1, got {args.points}")

@@ -6,9 +6,9 @@ import argparse
 
 from flexsim.cli.output import print_json
 from flexsim.cli.report import Reporter
-from flexsim.errors import InputError
 from flexsim.experiments.common import Context
-from flexsim.option_rules import check_options
+from flexsim.infra.errors import InputError
+from flexsim.infra.option_rules import check_options
 
 __all__ = ["experiment", "mismatch", "pareto", "reproduce", "workspace"]
 
@@ -41,8 +41,8 @@ def mismatch(args: argparse.Namespace, report: Reporter) -> int:
     from flexsim.experiments.mismatch_report import compare_studies
     from flexsim.experiments.mismatch_report import report as write_report
     from flexsim.experiments.study_exec import check_connect_timeout
+    from flexsim.model.sampling import load_spec
     from flexsim.planners.cases import CASES
-    from flexsim.sampling import load_spec
 
     cases = (
         CASES
@@ -142,7 +142,7 @@ def _security(args: argparse.Namespace) -> object | None:
     for k, v in given.items():
         if not v.is_file():
             raise InputError(f"--{k.replace('_', '-')} {v} is not a file")
-    from flexsim._exports import require
+    from flexsim.infra.exports import require
 
     security = require("distributed", "dask", "a TLS Dask cluster").Security
     out: object = security(

@@ -7,7 +7,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from flexsim.atomic import jsonable
+from flexsim.infra.atomic import jsonable
 
 __all__ = ["print_json", "typed", "vec"]
 

@@ -14,7 +14,7 @@ __all__ = ["CONTROLLERS", "EXIT_CODES", "EXPERIMENTS", "SHAPERS", "SOLVERS", "bu
 
 #: :data:`flexsim.controllers.laws.CONTROLLERS`
 CONTROLLERS = ("pd", "ac")
-#: :data:`flexsim.shaping.SHAPERS`
+#: :data:`flexsim.motion.shaping.SHAPERS`
 SHAPERS = ("none", "zv", "zvd", "ei", "zvdd", "ei2", "ei3", "si")
 #: :data:`flexsim.planners.problem.SOLVERS`
 SOLVERS = ("ipopt", "fatrop")

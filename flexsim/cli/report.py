@@ -1,11 +1,11 @@
 """What the command line shows while it works: messages, step bars with an ETA, compile notices.
 
 One :class:`Reporter` per command, on stderr (stdout carries the result). On a terminal a
-counted job (:func:`flexsim.progress.steps`) is a rich progress bar with the current message
+counted job (:func:`flexsim.infra.progress.steps`) is a rich progress bar with the current message
 and the time left; elsewhere (a log file, CI) each step is one line with elapsed time and ETA.
 ``-q`` shows nothing but errors, ``-v`` every message and the library's log.
 
-The compiled-code cache (:mod:`flexsim.codegen`) logs a compile with ``extra={"eta_s": ...,
+The compiled-code cache (:mod:`flexsim.codegen.library`) logs a compile with ``extra={"eta_s": ...,
 "job": name}`` and its end with ``extra={"job_done": name}``; the reporter turns the pair into
 a bar of the estimated time (a line off a terminal), and shows the one-line notice of a
 background compile.
@@ -21,13 +21,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from flexsim.progress import Advance
+from flexsim.infra.progress import Advance
 
 __all__ = ["Reporter"]
 
 
 class Reporter(logging.Handler):
-    """A :class:`flexsim.progress.StepProgress` and a logging handler for the flexsim loggers.
+    """A :class:`flexsim.infra.progress.StepProgress` and a logging handler for the flexsim loggers.
 
     Args:
         verbosity: -1 quiet, 0 default, 1 verbose.

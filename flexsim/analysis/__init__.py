@@ -1,0 +1,3 @@
+"""What a run shows: its vibration and load metrics (``metrics``) and its rerun recording
+(``rerun_log``).
+"""
