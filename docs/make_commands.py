@@ -20,10 +20,9 @@ or after the command.
 
 `--json` (every command that has it) prints one JSON object (a list for `model params` and
 `model validate`) on stdout, indented: plain names (those of `flexsim.analysis.metrics` for run
-metrics)
-and, where values carry units, a `units` map from a key to its unit; per-axis values are lists of
-three. Records the library keeps as they are (the adaptation record of `simulate --adaptive`)
-keep their own unit-suffixed keys, as `units` says.
+metrics) and, where values carry units, a `units` map from a key to its unit; per-axis values are
+lists of three. Records the library keeps as they are (the adaptation record of `simulate
+--adaptive`) keep their own unit-suffixed keys, as `units` says.
 """
 
 

@@ -15,8 +15,7 @@ Each writes ``<name>.png`` and ``.pdf`` and ``summary.json`` in its folder, link
 recording (``runs/<kind>[_mode_aware].rrd``: the case with the ones it is compared with,
 :meth:`Context.case_recording`), and returns the summary (the
 case's metrics of :mod:`flexsim.analysis.metrics` plus the figure's own). The figures of a kind
-(with,
-without the elastic bounds, mode-aware) share their y limits, so their heights compare.
+(with, without the elastic bounds, mode-aware) share their y limits, so their heights compare.
 """
 
 from __future__ import annotations

@@ -60,9 +60,8 @@ def check_claims(
     """The paper's claims, each ``{"claim", "holds", "evidence"}`` with the numbers.
 
     ``cases`` maps the four case names to their metrics
-    (:func:`flexsim.analysis.metrics.case_metrics`
-    plus ``t_e`` and the planned ``max_abs_Q_A_des`` / ``max_abs_dQ_A_des``); ``bounds`` holds
-    the ``Q_A`` and ``dQ_A`` bounds per axis.
+    (:func:`flexsim.analysis.metrics.case_metrics` plus ``t_e`` and the planned ``max_abs_Q_A_des``
+    / ``max_abs_dQ_A_des``); ``bounds`` holds the ``Q_A`` and ``dQ_A`` bounds per axis.
     """
     out: list[dict[str, Any]] = []
     for kind in ("pctom", "ptptom"):

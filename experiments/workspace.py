@@ -1,14 +1,12 @@
 """The workspace study (``flexsim workspace``): every planning method on many motions, not one.
 
 For N seeded random motions (:func:`flexsim.motion.workspace.sample_motions`: straight TCP lines in
-a
-documented region of the workspace), each problem (``path``: PCTOM along the line, eq. 29;
-``ptp``: PTPTOM between its ends, eq. 31) is planned in each case (``elastic``: the paper's
-Q_A / dQ_A bounds; ``none``: without them; ``mode_aware``: the elastic bounds, a d2Q_A bound
-and an input shaper planned in at the motion's end-pose modes,
-:mod:`flexsim.mode_aware`) on the nominal reduced model, and each plan is run once
-in closed loop (AC) on the nominal MJCF robot: six rows per motion in ``table.csv``, the run
-logs in ``runs/``.
+a documented region of the workspace), each problem (``path``: PCTOM along the line, eq. 29;
+``ptp``: PTPTOM between its ends, eq. 31) is planned in each case (``elastic``: the paper's Q_A /
+dQ_A bounds; ``none``: without them; ``mode_aware``: the elastic bounds, a d2Q_A bound and an input
+shaper planned in at the motion's end-pose modes, :mod:`flexsim.mode_aware`) on the nominal reduced
+model, and each plan is run once in closed loop (AC) on the nominal MJCF robot: six rows per motion
+in ``table.csv``, the run logs in ``runs/``.
 
 The table is resumable and the same bytes from a process pool or a Dask cluster
 (:mod:`flexsim.experiments.study_exec`, :mod:`flexsim.experiments.study_table`): one task per

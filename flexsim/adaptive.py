@@ -1,10 +1,8 @@
 """The adaptive run: weigh the payload in the settle phase, re-time the plan, re-arm the controller.
 
 :class:`PayloadAdapter` is the :class:`flexsim.sim.handover.Adapter` of ``flexsim simulate
---adaptive``
-and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulation.simulate` ``window``
-seconds
-into the settle phase, it
+--adaptive`` and ``flexsim mismatch --adaptive``. Called by :func:`flexsim.sim.simulation.simulate`
+``window`` seconds into the settle phase, it
 
 1. identifies the payload (mass, and its offset along the tip axis where identifiable) from
    the motor angles, speeds and commands the controller has (:mod:`flexsim.controllers.payload`);

@@ -127,8 +127,7 @@ def end_pose_modes(model: ReducedModel, *, controller: str = "ac") -> list[Mode]
     ``controller`` law of ``model`` and the parameter file's sensor delay. Where none is that
     lightly damped (a few poses of the workspace), the least damped one above
     :data:`~flexsim.analysis.metrics.RESIDUAL_BAND_EDGE` (the arm's first pair, which the motor and
-    torque
-    loops damp well, is below it): what rings longest after the stop."""
+    torque loops damp well, is below it): what rings longest after the stop."""
 
     def build() -> tuple[Mode, ...]:
         p = model.params

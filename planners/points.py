@@ -11,8 +11,7 @@ quantities that depend on the control, Q_M,motor and d2Q_A, on
 the left side of a node. One library per problem kind and model, cached on
 disk under a key of the source of this module and of :mod:`flexsim.planners.problems` with
 everything they import (:func:`flexsim.codegen.library.source_closure`), so work on the NLP around
-it
-(:mod:`flexsim.planners.transcription`, :mod:`flexsim.planners.nlp`) recompiles nothing.
+it (:mod:`flexsim.planners.transcription`, :mod:`flexsim.planners.nlp`) recompiles nothing.
 """
 
 from __future__ import annotations

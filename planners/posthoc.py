@@ -1,11 +1,10 @@
 """Post-hoc input shaping of a solved plan: the practitioner's baseline.
 
 A plan is shaped after it was made (:mod:`flexsim.motion.shaping`): a PCTOM plan in its path
-parameter
-(sigma(t) shaped, so the TCP stays on the path), a PTPTOM plan in its link angles. Nothing
-re-checks the bounds during shaping; :func:`shape_plan` reports by how much the shaped
-trajectory exceeds each of them (the reason :func:`flexsim.planners.stages.solve_shaped` plans the
-shaped trajectory instead).
+parameter (sigma(t) shaped, so the TCP stays on the path), a PTPTOM plan in its link angles. Nothing
+re-checks the bounds during shaping; :func:`shape_plan` reports by how much the shaped trajectory
+exceeds each of them (the reason :func:`flexsim.planners.stages.solve_shaped` plans the shaped
+trajectory instead).
 """
 
 from __future__ import annotations

@@ -2,8 +2,7 @@
 
 * PCTOM (eq. 29): the chain (28) of the path coordinate sigma (d = 1), q_A(sigma) and its time
   derivatives by the IK and the chain rule of eq. (24)
-  (:attr:`flexsim.motion.path.Path.joint_chain`),
-  and dsigma >= 0;
+  (:attr:`flexsim.motion.path.Path.joint_chain`), and dsigma >= 0;
 * PTPTOM (eq. 31): the chain (30) of the link angles q_A themselves (d = 3), rest to rest.
 
 The compiled constraint rows of a grid point (:mod:`flexsim.planners.points`) are built from

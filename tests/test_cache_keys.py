@@ -1,7 +1,7 @@
 """The cache keys of compiled code and planned trajectories cover every source file they depend
 on (flexsim.codegen.library.source_closure): each module of the closure, its code edited in a
-temporary
-copy of the package, changes the key; a module outside it does not, nor a comment or docstring."""
+temporary copy of the package, changes the key; a module outside it does not, nor a comment or
+docstring."""
 
 from __future__ import annotations
 

@@ -2,11 +2,10 @@
 process.
 
 ``python -m flexsim.codegen.compile_job CC OPT SOURCE TARGET LOCK``: compile SOURCE to a temporary
-file
-beside TARGET, write its checksum (:func:`flexsim.infra.cache.write_checksum`), rename it to TARGET,
-and remove SOURCE and LOCK. A failure (or SIGTERM) adds a line to ``TARGET.failed`` instead,
-which later runs read to retry a bounded number of times. It imports no CasADi and no
-MuJoCo (only :mod:`flexsim.infra.cache`), so it starts in a fraction of a second.
+file beside TARGET, write its checksum (:func:`flexsim.infra.cache.write_checksum`), rename it to
+TARGET, and remove SOURCE and LOCK. A failure (or SIGTERM) adds a line to ``TARGET.failed`` instead,
+which later runs read to retry a bounded number of times. It imports no CasADi and no MuJoCo (only
+:mod:`flexsim.infra.cache`), so it starts in a fraction of a second.
 """
 
 from __future__ import annotations

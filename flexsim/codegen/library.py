@@ -341,10 +341,9 @@ def compile_in_background(src: str | Path, target: Path, opt: str = "-O1") -> bo
     The source is kept as ``<target stem>.c`` until the job has run, so a run that finds
     another job going (one at a time: a lock file in the cache, holding the job's pid) leaves it
     for a later run. The job (:mod:`flexsim.codegen.compile_job`) compiles to a temporary file,
-    writes
-    the checksum and renames it. A failed (or killed) compile adds a line to
-    ``<target>.failed``; later runs retry it up to :data:`BACKGROUND_ATTEMPTS` times in all.
-    Returns whether a job was started."""
+    writes the checksum and renames it. A failed (or killed) compile adds a line to
+    ``<target>.failed``; later runs retry it up to :data:`BACKGROUND_ATTEMPTS` times in all. Returns
+    whether a job was started."""
     cc = _compiler()
     pending = target.with_suffix(".c")
     tries = _failures(target)

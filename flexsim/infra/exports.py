@@ -1,6 +1,6 @@
 """Lazy package exports (``from flexsim import simulate`` imports :mod:`flexsim.sim.simulation`
-only then,
-so importing the package and starting the command line stay cheap) and the optional extras."""
+only then, so importing the package and starting the command line stay cheap) and the optional
+extras."""
 
 from __future__ import annotations
 

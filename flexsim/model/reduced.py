@@ -456,8 +456,7 @@ class ReducedModel:
     def corner_function(self) -> ca.Function:
         """(q_A, dq_A, ddq_A, theta) -> the tube corners' rows of eq. (34')
         (:func:`flexsim.model.stress.corner_rows` at each beam's root) [N m], payload-parametric
-        like
-        :attr:`parametric`."""
+        like :attr:`parametric`."""
 
         def build() -> ca.Function:
             z, theta = [_sym(f"z{k}") for k in range(3)], ca.SX.sym("theta", 2)

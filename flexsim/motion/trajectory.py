@@ -4,10 +4,10 @@ Format (``.npz``, docs/design.md): ``t`` (n,); ``q_A``, ``dq_A``, ``ddq_A``, ``d
 ``q_M``, ``dq_M``, ``ddq_M``, ``Q_M`` (link side), ``Q_A``, ``dQ_A`` (n, 3); optional ``sigma``
 (n, 4: sigma and its derivatives 1..3), ``tcp`` (n, 3); ``meta`` a JSON string with
 ``units``. A planned trajectory also keeps the planner's chain
-(:class:`flexsim.motion.chain.PlanChain`):
-``t_grid`` (N + 1,) knot times, ``chain_nodes`` (N + 1, 4, d) the chain's state at the knots,
-``chain_u`` (N, d) its piecewise-constant fourth derivative, ``chain_variable`` (``q_A`` or
-``sigma``) and for sigma ``chain_line`` (2, 3), so it is evaluated exactly at any time.
+(:class:`flexsim.motion.chain.PlanChain`): ``t_grid`` (N + 1,) knot times, ``chain_nodes`` (N + 1,
+4, d) the chain's state at the knots, ``chain_u`` (N, d) its piecewise-constant fourth derivative,
+``chain_variable`` (``q_A`` or ``sigma``) and for sigma ``chain_line`` (2, 3), so it is evaluated
+exactly at any time.
 
 Producers implement :class:`FlatOutputSource` (exact evaluation of z = q_A and its derivatives
 at any time), so :func:`sample_trajectory` samples them exactly at any rate.

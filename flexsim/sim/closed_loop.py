@@ -1,6 +1,5 @@
 """The control loop of :func:`flexsim.sim.simulation.simulate`: a controller's compiled step
-against a plant,
-cycle by cycle, fed by reference rows and a gain schedule.
+against a plant, cycle by cycle, fed by reference rows and a gain schedule.
 
 Per control cycle k (t_k = k T, T = 400 us) the controller gets the sample taken at t_(k-d)
 (d = sensor delay in cycles, default 1) plus optional seeded noise, the reference row at t_k and

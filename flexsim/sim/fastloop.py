@@ -6,11 +6,10 @@ generates one C file holding the controller's CasADi code and a loop that does t
 the same order (sample with delay and noise -> controller -> command into ``data.ctrl`` ->
 ``mj_step`` -> logs), compiles it once (cached like every generated library,
 :func:`flexsim.codegen.library.compile_library`) and calls it through ctypes for a chunk of cycles
-at a
-time; between chunks the plant's own instability check runs, as in the Python loop. MuJoCo is
+at a time; between chunks the plant's own instability check runs, as in the Python loop. MuJoCo is
 called through its C API (the function pointers of the ``libmujoco`` the bindings loaded, the
-``MjModel``/``MjData`` addresses), and every array is the same numpy buffer the Python loop
-would write, so the two loops give identical results (tested bit for bit).
+``MjModel``/``MjData`` addresses), and every array is the same numpy buffer the Python loop would
+write, so the two loops give identical results (tested bit for bit).
 """
 
 from __future__ import annotations
@@ -39,11 +38,10 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class LoopInputs:
     """What :func:`flexsim.sim.simulation.simulate` hands a plant's compiled loop: the sensor delay
-    in
-    cycles, the reference rows (n, REFERENCE), the controller's runtime parameters per cycle
-    (n, GAINS: a gain schedule, so an adaptation's blend runs in the loop), the noise
-    (n, MEASUREMENT) or None, the start sample y0 (SAMPLE,), the controller's bound buffers
-    (y, r, gains, x_f / u_motor, log, x_f_next) and the (n, CONTROL_LOG) controller log
+    in cycles, the reference rows (n, REFERENCE), the controller's runtime parameters per cycle (n,
+    GAINS: a gain schedule, so an adaptation's blend runs in the loop), the noise (n, MEASUREMENT)
+    or None, the start sample y0 (SAMPLE,), the controller's bound buffers (y, r, gains, x_f /
+    u_motor, log, x_f_next) and the (n, CONTROL_LOG) controller log
     (:mod:`flexsim.sim.loop_interface`)."""
 
     delay: int

@@ -1,6 +1,5 @@
 """An adaptation in the settle phase of :func:`flexsim.sim.simulation.simulate`: what the adapter
-is handed,
-and the rows the loop runs after it.
+is handed, and the rows the loop runs after it.
 
 The loop stops ``adapter.window`` seconds into the settle phase and hands the :class:`Adapter`
 the samples the controller has received (with their noise) and the commands it gave. If it

@@ -2,12 +2,10 @@
 the :class:`Controller` protocol and the named layouts of every vector.
 
 Per cycle (:mod:`flexsim.sim.simulation`) the plant's sensors give a :data:`SAMPLE`; the controller
-reads
-its first part, the :data:`MEASUREMENT` (delayed, with noise), with a :data:`REFERENCE` row and
-its :data:`GAINS`, and returns the motor command and a :data:`CONTROL_LOG` row. The C loop of
+reads its first part, the :data:`MEASUREMENT` (delayed, with noise), with a :data:`REFERENCE` row
+and its :data:`GAINS`, and returns the motor command and a :data:`CONTROL_LOG` row. The C loop of
 :mod:`flexsim.sim.fastloop` reads the same layouts as ``#define`` constants
-(:meth:`Layout.c_defines`),
-so no index is written twice.
+(:meth:`Layout.c_defines`), so no index is written twice.
 """
 
 from __future__ import annotations
@@ -95,8 +93,7 @@ def c_defines() -> str:
 
 class Controller(Protocol):
     """What :func:`flexsim.sim.simulation.simulate` and :mod:`flexsim.sim.modes` need of a control
-    law
-    (:class:`flexsim.controllers.laws.ControlLaw` is one).
+    law (:class:`flexsim.controllers.laws.ControlLaw` is one).
 
     ``step_function`` is the per-cycle step as a CasADi function
     (MEASUREMENT, REFERENCE, GAINS, filter state) -> (u_motor, CONTROL_LOG, next filter state)."""

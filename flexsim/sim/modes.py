@@ -14,12 +14,11 @@ zeta = phi^T D_e phi / (2 omega) for a mass-normalised phi, exact for the stiffn
 damping of this robot (D = beta K_spring) up to gravity's part of K_e.
 
 **Closed loop.** The simulator's discrete loop (:mod:`flexsim.sim.simulation`) linearised about the
-same
-rest pose: MuJoCo's one-cycle transition x_(k+1) = A x_k + B u_k and sensor map y_k = C x_k
+same rest pose: MuJoCo's one-cycle transition x_(k+1) = A x_k + B u_k and sensor map y_k = C x_k
 (``mujoco.mjd_transitionFD`` of the model the simulator steps), the sensor delay as d buffered
-samples, and the controller's compiled step (eq. 17 with the eq.-20 estimate and the dQ_A
-filter) differentiated by CasADi. The eigenvalues lambda of the augmented map give
-s = ln(lambda) / T, the frequency |s| / 2 pi and the damping ratio -Re(s) / |s|.
+samples, and the controller's compiled step (eq. 17 with the eq.-20 estimate and the dQ_A filter)
+differentiated by CasADi. The eigenvalues lambda of the augmented map give s = ln(lambda) / T, the
+frequency |s| / 2 pi and the damping ratio -Re(s) / |s|.
 
 **Labels.** A mode moves the TCP by dx = J_tcp phi (``mj_jacSite``). Its out-of-plane share is
 |n . dx|^2 / |dx|^2 with n the normal of the arm plane (the vertical plane through axis 1 and

@@ -93,8 +93,8 @@ class RunLog:
     of the motion), ``run.duration`` the motion's t_e, ``run.phase("settle" | "motion" |
     "hold")`` a mask of the cycles in that phase, ``run.meta`` how it was made (controller,
     plant, options, timings, an adaptive run's ``adaptation``).
-    :func:`flexsim.sim.simulation.simulate`
-    makes one; :meth:`save` and :meth:`load` keep it as ``.npz``."""
+    :func:`flexsim.sim.simulation.simulate` makes one; :meth:`save` and :meth:`load` keep it as
+    ``.npz``."""
 
     t: FloatArray
     fields: dict[str, FloatArray]  # RUN_FIELDS -> (n, 3), bending moments (n, nodes)
