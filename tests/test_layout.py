@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -60,3 +61,13 @@ def test_each_part_is_imported_from_its_folder(package: str) -> None:
         assert where == _folder(package).resolve()
     else:
         assert where == Path(flexsim.origin).resolve().parent / package.split(".")[-1]
+
+
+def test_reading_a_run_log_imports_neither_casadi_nor_mujoco() -> None:
+    """The run log is a file format: a tool that reads one needs numpy, not the models."""
+    code = (
+        "import sys, flexsim.sim.runlog\n"
+        "heavy = [m for m in ('casadi', 'mujoco') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

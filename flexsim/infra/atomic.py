@@ -21,8 +21,11 @@ from typing import IO, Any
 
 import numpy as np
 
+from flexsim.infra.errors import InputError
+
 __all__ = [
     "WriteJournal",
+    "atomic_save_npz",
     "atomic_write",
     "atomic_write_text",
     "clean_stale",
@@ -191,6 +194,14 @@ def clean_stale(folder: str | os.PathLike[str]) -> list[Path]:
             f.unlink(missing_ok=True)
         removed.append(f)
     return removed
+
+
+def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
+    """Save ``arrays`` to ``path`` (.npz) through a temporary file in the same folder."""
+    p = Path(path)
+    if p.suffix != ".npz":
+        raise InputError(f"output file must end in .npz, got {p}")
+    return atomic_write(p, lambda f: np.savez(f, **arrays))
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:

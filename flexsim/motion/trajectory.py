@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from flexsim.infra.atomic import atomic_write
+from flexsim.infra.atomic import atomic_save_npz
 from flexsim.infra.errors import InputError
 from flexsim.infra.files import read_npz
 from flexsim.model.reduced import ReducedModel
@@ -43,7 +43,6 @@ __all__ = [
     "Trajectory",
     "TrajectoryCheck",
     "TrajectoryFileError",
-    "atomic_save_npz",
     "check_samples",
     "check_trajectory",
     "sample_trajectory",
@@ -378,14 +377,6 @@ def hermite_ladder(t: FloatArray, z: FloatArray, tq: FloatArray) -> FloatArray:
         coef = np.einsum("pr,rqd->pqd", _hermite_matrix(m), ends)
         out[j] = np.einsum("qp,pqd->qd", tau ** np.arange(2 * m), coef)
     return out
-
-
-def atomic_save_npz(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
-    """Save ``arrays`` to ``path`` (.npz) through a temporary file in the same folder."""
-    p = Path(path)
-    if p.suffix != ".npz":
-        raise InputError(f"output file must end in .npz, got {p}")
-    return atomic_write(p, lambda f: np.savez(f, **arrays))
 
 
 def trajectory_from_samples(

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flexsim.infra.atomic import atomic_save_npz
 from flexsim.infra.errors import InputError
 from flexsim.infra.files import read_npz
-from flexsim.motion.trajectory import atomic_save_npz
 
 __all__ = ["RUN_FIELDS", "RUN_UNITS", "RunLog", "RunLogFileError"]
 
