@@ -389,27 +389,43 @@ def trajectory_from_samples(
     za = np.asarray(z, dtype=float)
     if za.shape != (5, len(tt), 3):
         raise InputError(f"z must have shape (5, {len(tt)}, 3) for {len(tt)} times, got {za.shape}")
-    f = model.flat_outputs(za)
-    _, tcp = model.kinematics.fk(za[0])
+    return _from_flat_output(model, tt, za, {}, meta)
+
+
+def _from_flat_output(
+    model: ReducedModel,
+    t: FloatArray,
+    z: FloatArray,
+    head: dict[str, Any],
+    meta: dict[str, Any] | None,
+    sigma: FloatArray | None = None,
+) -> Trajectory:
+    """The trajectory of the flat output z (5, n, 3) at times t: every other field from the
+    flatness maps (15)-(16); its meta ``head``, the model's digest, K and the sample period,
+    then ``meta``."""
+    f = model.flat_outputs(z)
+    _, tcp = model.kinematics.fk(z[0])
     info = {
+        **head,
         "params_digest": model.params.digest(),
         "K": model.K.tolist(),
-        "dt": float(tt[1] - tt[0]) if len(tt) > 1 else 0.0,
+        "dt": float(t[1] - t[0]) if len(t) > 1 else 0.0,
         **(meta or {}),
     }
     return Trajectory(
-        t=tt,
-        q_A=za[0],
-        dq_A=za[1],
-        ddq_A=za[2],
-        d3q_A=za[3],
-        d4q_A=za[4],
+        t=t,
+        q_A=z[0],
+        dq_A=z[1],
+        ddq_A=z[2],
+        d3q_A=z[3],
+        d4q_A=z[4],
         q_M=f["q_M"],
         dq_M=f["dq_M"],
         ddq_M=f["ddq_M"],
         Q_M=f["Q_M"],
         Q_A=f["Q_A"],
         dQ_A=f["dQ_A"],
+        sigma=sigma,
         tcp=tcp,
         meta=info,
     )
@@ -443,32 +459,7 @@ def sample_trajectory(
     else:
         times = np.asarray(t, dtype=float)
     z = source.flat_output(times)
-    f = model.flat_outputs(z)
-    _, tcp = model.kinematics.fk(z[0])
-    info = {
-        **source.describe(),
-        "params_digest": model.params.digest(),
-        "K": model.K.tolist(),
-        "dt": float(times[1] - times[0]) if len(times) > 1 else 0.0,
-        **(meta or {}),
-    }
-    return Trajectory(
-        t=times,
-        q_A=z[0],
-        dq_A=z[1],
-        ddq_A=z[2],
-        d3q_A=z[3],
-        d4q_A=z[4],
-        q_M=f["q_M"],
-        dq_M=f["dq_M"],
-        ddq_M=f["ddq_M"],
-        Q_M=f["Q_M"],
-        Q_A=f["Q_A"],
-        dQ_A=f["dQ_A"],
-        sigma=sigma,
-        tcp=tcp,
-        meta=info,
-    )
+    return _from_flat_output(model, times, z, source.describe(), meta, sigma)
 
 
 @dataclass(frozen=True)
